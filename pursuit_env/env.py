@@ -1,0 +1,336 @@
+"""# Predator-prey (Kok & Vlassis' two-predator pursuit)
+
+| Import             | `from pursuit_env import predator_prey_v0`                     |
+|--------------------|----------------------------------------------------------------|
+| Actions            | Discrete(5) per agent                                          |
+| Parallel API       | Yes                                                            |
+| Agents             | `agents = ['predator_0', 'predator_1']`                        |
+| Observation shape  | (4,) int64, MultiDiscrete([grid_size] * 4)                     |
+| State shape        | (4,) int64, MultiDiscrete([grid_size] * 4)                     |
+| Registered ids     | `pursuit_env/PredatorPrey-v0` (PettingZoo, aec and parallel)   |
+
+Two predators hunt one prey on a toroidal grid (10x10 by default). The prey is part of
+the environment and follows a fixed random policy. A capture needs both predators: one
+moves onto the prey while the other, already next to the prey, stays. The full rules,
+and every choice the paper leaves open, are in ``docs/rules.md``; the rules themselves
+are the pure functions of :mod:`pursuit_env.rules`, which this class only wraps.
+
+### Actions
+``0`` stay, ``1`` up (``-y``), ``2`` down (``+y``), ``3`` left (``-x``), ``4`` right (``+x``).
+
+### Observations and state
+A predator observes the positions of all predators relative to the prey, its own first:
+``[dx_self, dy_self, dx_other, dy_other]`` with ``d = (predator - prey) mod grid_size``.
+``state()`` is the same vector in agent order (= ``predator_0``'s observation).
+``n_states`` counts the reachable states; ``state_index`` / ``state_from_index`` are a
+bijection between states and ``0 .. n_states - 1`` (see :func:`pursuit_env.rules.state_index`).
+
+### Rewards (local, per predator)
+Capture: +37.5 each. Collision: -50.0 each. Unsupported move onto the prey: -5.0 for
+the mover (the other gets the step reward). Otherwise: -1.0 each.
+``infos[agent]`` holds ``"event"`` (``"capture"``, ``"collision"``,
+``"failed_capture"`` or ``None``) and ``"global_reward"`` (the sum of local rewards).
+
+### Starting state
+Uniformly random valid configuration, or ``reset(options={"positions": {"prey": (x, y),
+"predator_0": (x, y), "predator_1": (x, y)}})``. Unknown option keys are ignored.
+
+### Episode end
+Terminated on capture; truncated after ``max_cycles`` steps (default 10,000).
+
+### Arguments
+``grid_size=10, n_predators=2, capture_reward=37.5, collision_reward=-50.0,
+failed_capture_reward=-5.0, step_reward=-1.0, prey_stay_probability=0.2,
+max_cycles=10_000, render_mode=None``.
+
+### References
+J. R. Kok and N. Vlassis, "Sparse Tabular Multiagent Q-learning", 2004.
+
+### Version history
+v0: first release.
+"""
+
+import math
+from collections.abc import Mapping
+from numbers import Integral, Real
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from pursuit_env import render as _render
+from pursuit_env import rules
+
+_N_ACTIONS, _CAPTURE = rules.N_ACTIONS, rules.CAPTURE  # module globals: read on every step
+
+
+class PredatorPreyEnv(ParallelEnv):
+    """The two-predator pursuit game as a PettingZoo ParallelEnv (see the module docstring)."""
+
+    metadata = {
+        "name": "predator_prey_v0",
+        "render_modes": ["ansi", "rgb_array", "human"],
+        "render_fps": 4,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        grid_size=10,
+        n_predators=2,
+        capture_reward=37.5,
+        collision_reward=-50.0,
+        failed_capture_reward=-5.0,
+        step_reward=-1.0,
+        prey_stay_probability=0.2,
+        max_cycles=10_000,
+        render_mode=None,
+    ):
+        if isinstance(grid_size, bool) or not isinstance(grid_size, Integral) or grid_size < 3:
+            raise ValueError(f"grid_size must be an integer >= 3, got {grid_size!r}")
+        if isinstance(n_predators, bool) or not isinstance(n_predators, Integral) or n_predators != 2:
+            raise ValueError(f"n_predators: predator_prey_v0 supports exactly 2 predators, got {n_predators!r}")
+        for name, value in (
+            ("capture_reward", capture_reward),
+            ("collision_reward", collision_reward),
+            ("failed_capture_reward", failed_capture_reward),
+            ("step_reward", step_reward),
+        ):
+            if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if (
+            isinstance(prey_stay_probability, bool)
+            or not isinstance(prey_stay_probability, Real)
+            or not 0.0 <= prey_stay_probability <= 1.0
+        ):
+            raise ValueError(f"prey_stay_probability must be a number in [0, 1], got {prey_stay_probability!r}")
+        if isinstance(max_cycles, bool) or not isinstance(max_cycles, Integral) or max_cycles < 1:
+            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+
+        self.grid_size = int(grid_size)
+        self.n_predators = int(n_predators)
+        self.capture_reward = float(capture_reward)
+        self.collision_reward = float(collision_reward)
+        self.failed_capture_reward = float(failed_capture_reward)
+        self.step_reward = float(step_reward)
+        self.prey_stay_probability = float(prey_stay_probability)
+        self.max_cycles = int(max_cycles)
+        # _outcomes[event][failed + 1] = (r_0, r_1, r_0 + r_1, event name): rules.local_reward
+        # evaluated once for every outcome of rules.step, so a step only looks it up.
+        values = (self.capture_reward, self.collision_reward, self.failed_capture_reward, self.step_reward)
+        self._outcomes = []
+        for event, name in enumerate(rules.EVENT_NAMES):
+            row = []
+            for failed in (-1, 0, 1):
+                r0 = rules.local_reward(0, event, failed, *values)
+                r1 = rules.local_reward(1, event, failed, *values)
+                row.append((r0, r1, r0 + r1, name))
+            self._outcomes.append(row)
+        self.render_mode = render_mode
+
+        self.possible_agents = [f"predator_{i}" for i in range(self.n_predators)]
+        self.agents = []
+        self.n_states = rules.n_states(self.grid_size)
+        self._neighbors = rules.neighbor_table(self.grid_size)
+        self.state_space = spaces.MultiDiscrete([self.grid_size] * 2 * self.n_predators, dtype=np.int64)
+        self.observation_spaces = {
+            agent: spaces.MultiDiscrete([self.grid_size] * 2 * self.n_predators, dtype=np.int64)
+            for agent in self.possible_agents
+        }
+        self.action_spaces = {agent: spaces.Discrete(rules.N_ACTIONS) for agent in self.possible_agents}
+
+        self.np_random, self.np_random_seed = seeding.np_random()
+        self._cells = None  # (prey, predator_0, predator_1) cells once reset
+        self._cycles = 0
+        self._window = None
+
+    # -- spaces (the same objects every call, as the PettingZoo API test requires) --
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    # -- episode --
+    def reset(self, seed=None, options=None):
+        """Start an episode; returns ``(observations, infos)``.
+
+        ``options={"positions": {...}}`` fixes the start (see the module docstring);
+        the arguments are validated before anything changes.
+        """
+        cells = None
+        if options is not None and "positions" in options:
+            cells = self._cells_from_positions(options["positions"])
+        if seed is not None:
+            self.np_random, self.np_random_seed = seeding.np_random(seed)
+        if cells is None:
+            cells = rules.random_start(self.np_random, self.grid_size**2)
+        self._cells = cells
+        self._cycles = 0
+        self.agents = self.possible_agents[:]
+        observations = self._observations()
+        infos = {agent: {} for agent in self.agents}
+        if self.render_mode == "human":
+            self.render()
+        return observations, infos
+
+    def step(self, actions):
+        """Advance one step; returns ``(observations, rewards, terminations, truncations, infos)``.
+
+        ``actions`` maps every live agent to an integer in ``[0, 5)``. A rejected
+        ``actions`` raises and leaves the environment unchanged.
+        """
+        n0, n1 = self.possible_agents
+        # Fast path: a plain dict of two plain ints for the two live agents; anything
+        # else goes through the full check, which names the problem.
+        if type(actions) is dict and len(actions) == 2 and self.agents:
+            a0 = actions.get(n0)
+            a1 = actions.get(n1)
+            if not (type(a0) is int and type(a1) is int and 0 <= a0 < _N_ACTIONS and 0 <= a1 < _N_ACTIONS):
+                a0, a1 = self._validated_actions(actions)
+        else:
+            a0, a1 = self._validated_actions(actions)
+        prey, p0, p1 = self._cells
+        event, failed, prey, p0, p1 = rules.step(
+            prey, p0, p1, a0, a1, self.np_random, self._neighbors, self.grid_size, self.prey_stay_probability
+        )
+        self._cells = (prey, p0, p1)
+        self._cycles += 1
+
+        r0, r1, global_reward, event_name = self._outcomes[event][failed + 1]
+        terminated = event == _CAPTURE
+        truncated = not terminated and self._cycles >= self.max_cycles
+        observations = self._observations()
+        rewards = {n0: r0, n1: r1}
+        terminations = {n0: terminated, n1: terminated}
+        truncations = {n0: truncated, n1: truncated}
+        infos = {n0: {"event": event_name, "global_reward": global_reward},
+                 n1: {"event": event_name, "global_reward": global_reward}}  # fmt: skip
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    # -- state and its encoding --
+    def state(self):
+        """Global state ``[dx_0, dy_0, dx_1, dy_1]``: predator positions relative to the prey."""
+        self._require_reset("state")
+        prey, p0, p1 = self._cells
+        g = self.grid_size
+        return _relative_positions(rules.relative_cell(p0, prey, g), rules.relative_cell(p1, prey, g), g)
+
+    def state_index(self, state):
+        """Index in ``0 .. n_states - 1`` of a global state (inverse of :meth:`state_from_index`)."""
+        state = np.asarray(state)
+        if state.shape != (4,) or not self.state_space.contains(state.astype(np.int64)):
+            raise ValueError(f"not a state of this environment: {state!r}")
+        g = self.grid_size
+        r0 = int(state[1]) * g + int(state[0])
+        r1 = int(state[3]) * g + int(state[2])
+        if r0 == 0 or r1 == 0 or r0 == r1:
+            raise ValueError(f"not a reachable state (a predator on the prey or on the other): {state!r}")
+        return rules.state_index(0, r0, r1, g)
+
+    def state_from_index(self, index):
+        """Global state (int64 array of shape ``(4,)``) of a state index."""
+        if isinstance(index, bool) or not isinstance(index, Integral) or not 0 <= index < self.n_states:
+            raise ValueError(f"state index must be an integer in [0, {self.n_states}), got {index!r}")
+        r0, r1 = rules.index_to_relative(int(index), self.grid_size)
+        return _relative_positions(r0, r1, self.grid_size)
+
+    @property
+    def positions(self):
+        """Absolute ``(x, y)`` of ``prey`` and each predator, in the format ``reset`` accepts."""
+        self._require_reset("positions")
+        g = self.grid_size
+        names = ["prey", *self.possible_agents]
+        return {name: (cell % g, cell // g) for name, cell in zip(names, self._cells)}
+
+    # -- rendering --
+    def render(self):
+        if self.render_mode is None:
+            return None
+        self._require_reset("render")
+        if self.render_mode == "ansi":
+            return _render.ansi(self._cells, self.grid_size)
+        if self.render_mode == "rgb_array":
+            return _render.rgb_array(self._cells, self.grid_size)
+        if self._window is None:
+            self._window = _render.HumanWindow(self.grid_size, self.metadata["render_fps"])
+        self._window.draw(_render.rgb_array(self._cells, self.grid_size))
+        return None
+
+    def close(self):
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+    # -- helpers --
+    def _observations(self):
+        prey, p0, p1 = self._cells
+        g = self.grid_size
+        r0 = rules.relative_cell(p0, prey, g)
+        r1 = rules.relative_cell(p1, prey, g)
+        x0, y0, x1, y1 = r0 % g, r0 // g, r1 % g, r1 // g
+        n0, n1 = self.possible_agents
+        # np.array of Python ints is int64 on every platform numpy 2 supports.
+        return {n0: np.array((x0, y0, x1, y1)), n1: np.array((x1, y1, x0, y0))}
+
+    def _validated_actions(self, actions):
+        """``(a_0, a_1)`` as ints, or a TypeError/ValueError/RuntimeError naming what is wrong."""
+        if not self.agents:
+            raise RuntimeError("step() called with no live agents: call reset() first (the episode has ended or not started)")
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"actions must be a dict mapping each live agent to an action, got {type(actions).__name__}")
+        if len(actions) != len(self.agents) or any(agent not in actions for agent in self.agents):
+            unknown = sorted(str(a) for a in actions if a not in self.agents)
+            missing = [a for a in self.agents if a not in actions]
+            raise ValueError(f"actions must name exactly the live agents {self.agents}: missing {missing}, not live or unknown {unknown}")
+        return tuple(_validated_action(agent, actions[agent]) for agent in self.possible_agents)
+
+    def _cells_from_positions(self, positions):
+        names = ["prey", *self.possible_agents]
+        if not isinstance(positions, Mapping) or set(positions) != set(names):
+            got = sorted(positions) if isinstance(positions, Mapping) else type(positions).__name__
+            raise ValueError(f'options["positions"] must map exactly {names} to (x, y), got {got}')
+        g = self.grid_size
+        cells = []
+        for name in names:
+            xy = positions[name]
+            try:
+                x, y = xy
+            except (TypeError, ValueError):
+                raise ValueError(f"position of {name} must be an (x, y) pair, got {xy!r}") from None
+            for v in (x, y):
+                if isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral) or not 0 <= v < g:
+                    raise ValueError(f"position of {name} must have integer coordinates in [0, {g}), got {xy!r}")
+            cells.append(int(y) * g + int(x))
+        if len(set(cells)) != len(cells):
+            raise ValueError(f"positions overlap: every entity needs its own cell, got {dict(positions)}")
+        return tuple(cells)
+
+    def _require_reset(self, what):
+        if self._cells is None:
+            raise RuntimeError(f"{what} is undefined before the first reset()")
+
+
+def _validated_action(agent, action):
+    """``action`` as an int in ``[0, 5)``; rejects bools, floats and out-of-range values."""
+    if type(action) is not int:
+        if isinstance(action, np.ndarray) and action.shape == () and action.dtype.kind in "iu":
+            action = action.item()
+        elif isinstance(action, (bool, np.bool_)) or not isinstance(action, Integral):
+            raise TypeError(f"action for {agent} must be an integer in [0, {rules.N_ACTIONS}), got {action!r} ({type(action).__name__})")
+        action = int(action)
+    if not 0 <= action < rules.N_ACTIONS:
+        raise ValueError(f"action for {agent} must be in [0, {rules.N_ACTIONS}), got {action}")
+    return action
+
+
+def _relative_positions(r_first, r_second, grid_size):
+    """``[dx, dy, dx', dy']`` (int64 array) of two cells relative to the prey."""
+    return np.array((r_first % grid_size, r_first // grid_size, r_second % grid_size, r_second // grid_size), dtype=np.int64)

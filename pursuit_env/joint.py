@@ -1,0 +1,49 @@
+"""A Gymnasium single-agent view of the game, for a central controller.
+
+The controller picks the joint action ``MultiDiscrete([5, 5])`` (``[a_0, a_1]``),
+observes the global state (the ParallelEnv's ``state()``), and receives the global
+reward (sum of the predators' local rewards). The game itself is a wrapped
+:class:`pursuit_env.env.PredatorPreyEnv`, so both views play by the same rules.
+"""
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from pursuit_env.env import PredatorPreyEnv
+
+
+class PredatorPreyJointEnv(gymnasium.Env):
+    """Registered as ``pursuit_env/PredatorPreyJoint-v0``. Takes the ParallelEnv's arguments.
+
+    ``info`` carries ``"event"`` and ``"local_rewards"`` (a dict per predator).
+    """
+
+    metadata = {"render_modes": PredatorPreyEnv.metadata["render_modes"], "render_fps": PredatorPreyEnv.metadata["render_fps"]}
+
+    def __init__(self, **kwargs):
+        self.game = PredatorPreyEnv(**kwargs)
+        self.render_mode = self.game.render_mode
+        self.observation_space = self.game.state_space
+        self.action_space = spaces.MultiDiscrete([self.game.action_space(a).n for a in self.game.possible_agents], dtype=np.int64)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.game.np_random = self.np_random  # one stream: Gymnasium's seeding drives the game
+        self.game.reset(options=options)
+        return self.game.state(), {}
+
+    def step(self, action):
+        action = np.asarray(action)
+        if action.shape != (len(self.game.possible_agents),):
+            raise ValueError(f"joint action must have shape ({len(self.game.possible_agents)},), got {action!r}")
+        _, rewards, terminations, truncations, infos = self.game.step(dict(zip(self.game.possible_agents, action.tolist())))
+        agent = self.game.possible_agents[0]
+        info = {"event": infos[agent]["event"], "local_rewards": rewards}
+        return self.game.state(), sum(rewards.values()), terminations[agent], truncations[agent], info
+
+    def render(self):
+        return self.game.render()
+
+    def close(self):
+        self.game.close()

@@ -1,0 +1,65 @@
+"""Rendering of a configuration: text, an RGB array (numpy only) and a pygame window."""
+
+import numpy as np
+from gymnasium.error import DependencyNotInstalled
+
+CELL_PIXELS = 24
+BACKGROUND = (235, 235, 235)
+GRID_LINES = (200, 200, 200)
+# prey, predator_0, predator_1
+COLORS = ((200, 40, 40), (40, 80, 200), (40, 160, 70))
+SYMBOLS = ("X", "0", "1")
+
+
+def ansi(cells, grid_size):
+    """Text picture: one line per row (row 0 first), ``X`` prey, ``0``/``1`` predators, ``.`` empty."""
+    board = [["."] * grid_size for _ in range(grid_size)]
+    for cell, symbol in zip(cells, SYMBOLS):
+        board[cell // grid_size][cell % grid_size] = symbol
+    return "\n".join(" ".join(row) for row in board) + "\n"
+
+
+def rgb_array(cells, grid_size):
+    """uint8 image of shape ``(grid_size * 24, grid_size * 24, 3)``; row 0 on top."""
+    size = grid_size * CELL_PIXELS
+    image = np.empty((size, size, 3), dtype=np.uint8)
+    image[:] = BACKGROUND
+    image[::CELL_PIXELS, :] = GRID_LINES
+    image[:, ::CELL_PIXELS] = GRID_LINES
+    margin = CELL_PIXELS // 6
+    for cell, color in zip(cells, COLORS):
+        top = (cell // grid_size) * CELL_PIXELS + margin
+        left = (cell % grid_size) * CELL_PIXELS + margin
+        image[top : top + CELL_PIXELS - 2 * margin, left : left + CELL_PIXELS - 2 * margin] = color
+    return image
+
+
+class HumanWindow:
+    """A pygame window showing :func:`rgb_array` frames (pygame is the optional ``human`` extra)."""
+
+    def __init__(self, grid_size, fps):
+        try:
+            import pygame
+        except ImportError as error:
+            raise DependencyNotInstalled(
+                'render_mode="human" needs pygame: pip install "pursuit-env[human]" (or pip install pygame)'
+            ) from error
+        self._pygame = pygame
+        pygame.init()
+        size = grid_size * CELL_PIXELS
+        self._screen = pygame.display.set_mode((size, size))
+        pygame.display.set_caption("predator_prey_v0")
+        self._clock = pygame.time.Clock()
+        self._fps = fps
+
+    def draw(self, frame):
+        pygame = self._pygame
+        pygame.event.pump()
+        surface = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
+        self._screen.blit(surface, (0, 0))
+        pygame.display.flip()
+        self._clock.tick(self._fps)
+
+    def close(self):
+        self._pygame.display.quit()
+        self._pygame.quit()

@@ -1,0 +1,204 @@
+"""The rules of the pursuit game, written once, as pure functions on integer cells.
+
+Every entity is a *cell* ``y * grid_size + x`` on the torus, with ``x`` the column
+(``right`` is ``+x``) and ``y`` the row (``up`` is ``-y``; row 0 is drawn on top).
+Randomness comes only from a ``numpy.random.Generator`` passed in, and only
+through ``rng.random()``, so that the interpreted call (the ParallelEnv) and the
+compiled call (the learning engine) consume the same stream in the same order and
+produce identical games.
+
+The functions are plain Python in the subset numba compiles. ``register_jitable``
+leaves them plain Python when called from Python (no dispatch cost) and lets numba
+compile them inline when they are called from ``numba.njit`` code; there is no second
+copy of any rule.
+"""
+
+from numba.extending import register_jitable
+
+# Actions.
+STAY, UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3, 4
+N_ACTIONS = 5
+ACTION_NAMES = ("stay", "up", "down", "left", "right")
+DX = (0, 0, 0, -1, 1)
+DY = (0, -1, 1, 0, 0)
+
+# Events of a step, as returned by :func:`step` (``EVENT_NAMES`` maps them to the
+# strings in ``infos[agent]["event"]``; ``NONE`` becomes ``None``).
+NONE, CAPTURE, COLLISION, FAILED_CAPTURE = 0, 1, 2, 3
+EVENT_NAMES = (None, "capture", "collision", "failed_capture")
+
+
+@register_jitable
+def move(cell, action, grid_size):
+    """Cell reached from ``cell`` by ``action`` on the torus."""
+    x = cell % grid_size
+    y = cell // grid_size
+    x = (x + DX[action]) % grid_size
+    y = (y + DY[action]) % grid_size
+    return y * grid_size + x
+
+
+@register_jitable
+def distance(a, b, grid_size):
+    """Toroidal Manhattan distance between cells ``a`` and ``b``."""
+    dx = abs(a % grid_size - b % grid_size)
+    dy = abs(a // grid_size - b // grid_size)
+    return min(dx, grid_size - dx) + min(dy, grid_size - dy)
+
+
+def neighbor_table(grid_size):
+    """``table[cell][action]``: the cell each action leads to, for every cell (see :func:`move`).
+
+    The step functions below take this table rather than recomputing moves; pass it
+    as a list of tuples from Python (fast indexing) or as an int64 array of shape
+    ``(grid_size**2, 5)`` from compiled code.
+    """
+    return [tuple(move(cell, action, grid_size) for action in range(N_ACTIONS)) for cell in range(grid_size * grid_size)]
+
+
+@register_jitable
+def random_cell(rng, n_cells, blocked_a, blocked_b):
+    """Uniformly random cell other than ``blocked_a`` and ``blocked_b`` (rejection)."""
+    while True:
+        cell = int(rng.random() * n_cells)
+        if cell != blocked_a and cell != blocked_b:
+            return cell
+
+
+@register_jitable
+def random_start(rng, n_cells):
+    """Uniformly random valid configuration ``(prey, predator_0, predator_1)``."""
+    prey = int(rng.random() * n_cells)
+    p0 = random_cell(rng, n_cells, prey, prey)
+    p1 = random_cell(rng, n_cells, prey, p0)
+    return prey, p0, p1
+
+
+@register_jitable
+def move_predators(prey, p0, p1, a0, a1, rng, neighbors, grid_size):
+    """Move both predators simultaneously and judge the outcome against ``prey``.
+
+    Returns ``(event, failed, p0, p1)``: the event code, the index of the predator
+    whose unsupported move onto the prey failed (``-1`` if none), and the predators'
+    new cells after any relocation.
+    """
+    n_cells = len(neighbors)
+    n0 = neighbors[p0][a0]
+    n1 = neighbors[p1][a1]
+    if n0 == n1:
+        # Collision (both moved there, or one moved onto the other standing still;
+        # two predators swapping cells never meet). Both are relocated.
+        r0 = random_cell(rng, n_cells, prey, prey)
+        r1 = random_cell(rng, n_cells, prey, r0)
+        return COLLISION, -1, r0, r1
+    if n0 == prey:
+        if a1 == STAY and distance(p1, prey, grid_size) == 1:
+            return CAPTURE, -1, n0, n1
+        return FAILED_CAPTURE, 0, random_cell(rng, n_cells, prey, n1), n1
+    if n1 == prey:
+        if a0 == STAY and distance(p0, prey, grid_size) == 1:
+            return CAPTURE, -1, n0, n1
+        return FAILED_CAPTURE, 1, n0, random_cell(rng, n_cells, prey, n0)
+    return NONE, -1, n0, n1
+
+
+@register_jitable
+def move_prey(prey, p0, p1, rng, neighbors, stay_probability):
+    """The prey's fixed policy: stay with ``stay_probability``, else move to a uniformly
+    chosen free 4-neighbour (not a predator's cell); stay when none is free.
+
+    One uniform draw ``u`` decides both: the prey stays iff ``u < stay_probability``;
+    otherwise ``(u - stay_probability) / (1 - stay_probability)`` is again uniform on
+    ``[0, 1)`` and picks among the free neighbours, taken in the order up, down, left,
+    right.
+    """
+    u = rng.random()
+    if u < stay_probability:
+        return prey
+    around = neighbors[prey]
+    up, down, left, right = around[UP], around[DOWN], around[LEFT], around[RIGHT]
+    up_free = up != p0 and up != p1
+    down_free = down != p0 and down != p1
+    left_free = left != p0 and left != p1
+    right_free = right != p0 and right != p1
+    n_free = int(up_free) + int(down_free) + int(left_free) + int(right_free)
+    if n_free == 0:
+        return prey
+    choice = int((u - stay_probability) / (1.0 - stay_probability) * n_free)
+    # The choice-th free neighbour (unrolled: this is the hot loop of the interpreted env).
+    if up_free:
+        if choice == 0:
+            return up
+        choice -= 1
+    if down_free:
+        if choice == 0:
+            return down
+        choice -= 1
+    if left_free:
+        if choice == 0:
+            return left
+    return right
+
+
+@register_jitable
+def step(prey, p0, p1, a0, a1, rng, neighbors, grid_size, stay_probability):
+    """One whole step of the game: predators move, outcome, then (unless captured) the prey.
+
+    Returns ``(event, failed, prey, p0, p1)``; see :func:`move_predators`.
+    """
+    event, failed, p0, p1 = move_predators(prey, p0, p1, a0, a1, rng, neighbors, grid_size)
+    if event != CAPTURE:
+        prey = move_prey(prey, p0, p1, rng, neighbors, stay_probability)
+    return event, failed, prey, p0, p1
+
+
+@register_jitable
+def local_reward(agent, event, failed, capture, collision, failed_capture, step_reward):
+    """Local reward of predator ``agent`` (0 or 1) for a step's ``(event, failed)``."""
+    if event == CAPTURE:
+        return capture
+    if event == COLLISION:
+        return collision
+    if event == FAILED_CAPTURE and failed == agent:
+        return failed_capture
+    return step_reward
+
+
+@register_jitable
+def relative_cell(cell, prey, grid_size):
+    """Cell of ``cell`` in the frame where the prey sits at cell 0 (``(x, y) = (0, 0)``)."""
+    dx = (cell % grid_size - prey % grid_size) % grid_size
+    dy = (cell // grid_size - prey // grid_size) % grid_size
+    return dy * grid_size + dx
+
+
+@register_jitable
+def state_index(prey, p0, p1, grid_size):
+    """Index in ``0 .. n_states(grid_size) - 1`` of a configuration.
+
+    The state is the pair of predator cells relative to the prey, ``(r0, r1)`` with
+    ``r0 != r1`` and both in ``1 .. n - 1`` (``n = grid_size**2``; 0 is the prey's own
+    cell). The bijection is ``(r0 - 1) * (n - 2) + (r1 - 1 - [r1 > r0])``:
+    row-major over ``r0``, then over ``r1`` with ``r0`` skipped.
+    """
+    n_cells = grid_size * grid_size
+    r0 = relative_cell(p0, prey, grid_size)
+    r1 = relative_cell(p1, prey, grid_size)
+    return (r0 - 1) * (n_cells - 2) + r1 - 1 - (1 if r1 > r0 else 0)
+
+
+@register_jitable
+def index_to_relative(index, grid_size):
+    """Inverse of :func:`state_index`: the relative cells ``(r0, r1)`` of state ``index``."""
+    n_cells = grid_size * grid_size
+    r0 = index // (n_cells - 2) + 1
+    r1 = index % (n_cells - 2) + 1
+    if r1 >= r0:
+        r1 += 1
+    return r0, r1
+
+
+def n_states(grid_size):
+    """Number of reachable states: ``(n - 1) * (n - 2)`` for ``n = grid_size**2`` cells."""
+    n_cells = grid_size * grid_size
+    return (n_cells - 1) * (n_cells - 2)
