@@ -242,6 +242,12 @@ class PredatorPreyEnv(ParallelEnv):
         r0, r1 = rules.index_to_relative(int(index), self.grid_size)
         return _relative_positions(r0, r1, self.grid_size)
 
+    def compiled_model(self):
+        """The game as a compiled model for ``sparse_learners``' engine (see :mod:`pursuit_env.model`)."""
+        from pursuit_env.model import compiled_model
+
+        return compiled_model(self)
+
     @property
     def positions(self):
         """Absolute ``(x, y)`` of ``prey`` and each predator, in the format ``reset`` accepts."""

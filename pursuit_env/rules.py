@@ -173,18 +173,23 @@ def relative_cell(cell, prey, grid_size):
 
 
 @register_jitable
-def state_index(prey, p0, p1, grid_size):
-    """Index in ``0 .. n_states(grid_size) - 1`` of a configuration.
+def relative_index(r0, r1, n_cells):
+    """Index in ``0 .. (n_cells - 1) * (n_cells - 2) - 1`` of the relative cells ``(r0, r1)``.
 
-    The state is the pair of predator cells relative to the prey, ``(r0, r1)`` with
-    ``r0 != r1`` and both in ``1 .. n - 1`` (``n = grid_size**2``; 0 is the prey's own
-    cell). The bijection is ``(r0 - 1) * (n - 2) + (r1 - 1 - [r1 > r0])``:
-    row-major over ``r0``, then over ``r1`` with ``r0`` skipped.
+    The state is the pair of predator cells relative to the prey, ``r0 != r1`` and both
+    in ``1 .. n_cells - 1`` (0 is the prey's own cell). The bijection is
+    ``(r0 - 1) * (n_cells - 2) + (r1 - 1 - [r1 > r0])``: row-major over ``r0``, then
+    over ``r1`` with ``r0`` skipped.
     """
-    n_cells = grid_size * grid_size
+    return (r0 - 1) * (n_cells - 2) + r1 - 1 - (1 if r1 > r0 else 0)
+
+
+@register_jitable
+def state_index(prey, p0, p1, grid_size):
+    """State index of a configuration: :func:`relative_index` of its :func:`relative_cell` s."""
     r0 = relative_cell(p0, prey, grid_size)
     r1 = relative_cell(p1, prey, grid_size)
-    return (r0 - 1) * (n_cells - 2) + r1 - 1 - (1 if r1 > r0 else 0)
+    return relative_index(r0, r1, grid_size * grid_size)
 
 
 @register_jitable

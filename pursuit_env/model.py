@@ -1,0 +1,105 @@
+"""The game as a compiled model: the protocol the ``sparse_learners`` engine runs on.
+
+A compiled model is an object with these attributes (duck-typed; ``sparse_learners``
+documents the protocol in ``docs/learners.md``):
+
+- ``n_agents``, ``n_actions`` (int64 ``(n_agents,)``), ``n_states``, ``state_size``,
+  ``max_steps`` (truncation, = the env's ``max_cycles``) and ``data`` (a tuple handed
+  to every function below);
+- ``reset(state, rng, data)``: write a uniformly random start into ``state``
+  (int64 ``(state_size,)``), drawing from the ``numpy.random.Generator`` ``rng``;
+- ``step(state, actions, rng, data, rewards_out) -> bool``: advance ``state`` in place
+  under ``actions`` (int64 ``(n_agents,)``), write the local rewards into
+  ``rewards_out`` (float64 ``(n_agents,)``), return whether the episode terminated;
+- ``index(state, data) -> int``: the state's index, equal to
+  ``env.state_index(env.state())`` in the same configuration;
+- ``start_state(options) -> state``: the state ``env.reset(options=options)`` starts in.
+
+The three functions are ``numba.njit`` compiled and call the very functions of
+:mod:`pursuit_env.rules` that the ParallelEnv calls, with the same random stream: from
+the same generator state, the model and the ParallelEnv play identical games.
+"""
+
+from typing import Callable, NamedTuple
+
+import numpy as np
+from numba import njit
+
+from pursuit_env import rules
+
+
+class CompiledModel(NamedTuple):
+    n_agents: int
+    n_actions: np.ndarray
+    n_states: int
+    state_size: int
+    max_steps: int
+    data: tuple
+    reset: Callable
+    step: Callable
+    index: Callable
+    start_state: Callable
+
+
+@njit(cache=True)
+def reset(state, rng, data):
+    """``state = [prey, predator_0, predator_1]`` cells of a uniformly random start."""
+    neighbors = data[0]
+    prey, p0, p1 = rules.random_start(rng, len(neighbors))
+    state[0] = prey
+    state[1] = p0
+    state[2] = p1
+
+
+@njit(cache=True)
+def step(state, actions, rng, data, rewards_out):
+    neighbors, grid_size, stay_probability, outcome_rewards = data[:4]
+    event, failed, prey, p0, p1 = rules.step(
+        state[0], state[1], state[2], actions[0], actions[1], rng, neighbors, grid_size, stay_probability
+    )
+    state[0] = prey
+    state[1] = p0
+    state[2] = p1
+    rewards_out[0] = outcome_rewards[event, failed + 1, 0]
+    rewards_out[1] = outcome_rewards[event, failed + 1, 1]
+    return event == rules.CAPTURE
+
+
+@njit(cache=True)
+def index(state, data):
+    # rules.state_index, with the relative cells looked up in data[4] (no integer division).
+    relative = data[4]
+    prey = state[0]
+    return rules.relative_index(relative[prey, state[1]], relative[prey, state[2]], len(relative))
+
+
+def compiled_model(env):
+    """The :class:`CompiledModel` of a :class:`~pursuit_env.env.PredatorPreyEnv`'s parameters."""
+    g = env.grid_size
+    n_cells = g * g
+    values = (env.capture_reward, env.collision_reward, env.failed_capture_reward, env.step_reward)
+    # outcome_rewards[event, failed + 1, agent] and relative[prey, cell]: rules.local_reward
+    # and rules.relative_cell tabulated once.
+    outcome_rewards = np.array(
+        [[[rules.local_reward(agent, event, failed, *values) for agent in range(2)] for failed in (-1, 0, 1)]
+         for event in range(len(rules.EVENT_NAMES))]
+    )
+    relative = np.array([[rules.relative_cell(cell, prey, g) for cell in range(n_cells)] for prey in range(n_cells)],
+                        dtype=np.int64)
+    data = (np.array(env._neighbors, dtype=np.int64), g, env.prey_stay_probability, outcome_rewards, relative)
+
+    def start_state(options):
+        return np.array(env._cells_from_positions(options["positions"]), dtype=np.int64)
+
+    return CompiledModel(
+        n_agents=env.n_predators,
+        n_actions=np.full(env.n_predators, rules.N_ACTIONS, dtype=np.int64),
+        n_states=env.n_states,
+        state_size=3,
+        max_steps=env.max_cycles,
+        data=data,
+        reset=reset,
+        step=step,
+        index=index,
+        start_state=start_state,
+    )

@@ -1,0 +1,93 @@
+"""The compiled engine: whole training and evaluation loops in numba, on a compiled model.
+
+A *compiled model* (the protocol, documented in ``docs/learners.md``) is any object with
+``n_agents``, ``n_actions``, ``n_states``, ``state_size``, ``max_steps``, ``data`` and
+the ``numba.njit`` functions ``reset(state, rng, data)``,
+``step(state, actions, rng, data, rewards_out) -> terminated`` and
+``index(state, data) -> state index``, plus the Python function
+``start_state(options) -> state``. Environments offer one through
+``env.unwrapped.compiled_model()``.
+
+The loops call the same kernels (:mod:`sparse_learners.kernels`) as the generic loop and
+draw the same random numbers in the same order, so from the same seeds both produce the
+same tables, bit for bit.
+"""
+
+import numpy as np
+from numba import njit
+
+from sparse_learners import kernels
+
+
+@njit(cache=True)
+def _scratch_size(joint_q, n_actions):
+    return max(joint_q.shape[1], np.max(n_actions), 3 * len(n_actions))
+
+
+@njit
+def run_episodes(reset, step, index, data, state_size, starts, n_episodes, max_steps, env_rng, rng,
+                 joint_q, ind_q, n_actions, coordinated_of, row_of, mode, temperature, epsilon,
+                 learn, alpha, gamma, share_scheme, out_steps, out_returns, out_terminated):
+    """Run ``n_episodes`` episodes; learn from them if ``learn``.
+
+    Episode ``k`` starts from ``starts[k % len(starts)]`` (int64 ``(n_starts, state_size)``)
+    or, when ``starts`` has no rows, from ``reset``. ``env_rng`` drives the game, ``rng``
+    the agents (one uniform per agent per decision). ``coordinated_of`` / ``row_of``
+    (``(n_states,)``) map a state index to its situation. Episodes end on termination
+    or after ``max_steps`` steps (truncation: the last update bootstraps). Per-episode
+    steps, global return and termination go to ``out_*`` (length ``n_episodes``).
+    """
+    n_agents = len(n_actions)
+    state = np.empty(state_size, np.int64)
+    actions = np.empty(n_agents, np.int64)
+    rewards = np.empty(n_agents)
+    uniforms = np.empty(n_agents)
+    ind_rows = np.empty(n_agents, np.int64)
+    next_ind_rows = np.empty(n_agents, np.int64)
+    scratch = np.empty(_scratch_size(joint_q, n_actions))
+    for episode in range(n_episodes):
+        if starts.shape[0] > 0:
+            state[:] = starts[episode % starts.shape[0]]
+        else:
+            reset(state, env_rng, data)
+        s = index(state, data)
+        coordinated = coordinated_of[s]
+        for i in range(n_agents):
+            ind_rows[i] = row_of[s]
+        steps = 0
+        episode_return = 0.0
+        terminated = False
+        while True:
+            for i in range(n_agents):
+                uniforms[i] = rng.random()
+            kernels.select(joint_q, ind_q, n_actions, coordinated, row_of[s], ind_rows, uniforms, mode,
+                           temperature, epsilon, actions, scratch)
+            terminated = step(state, actions, env_rng, data, rewards)
+            steps += 1
+            global_reward = 0.0
+            for i in range(n_agents):
+                global_reward += rewards[i]
+            episode_return += global_reward
+            if terminated:
+                # Terminal: nothing to bootstrap from (the next situation is not looked up:
+                # a captured configuration is not one of the model's states).
+                if learn:
+                    kernels.update(joint_q, ind_q, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
+                                   global_reward, False, 0, ind_rows, True, alpha, gamma, share_scheme, scratch)
+                break
+            s_next = index(state, data)
+            for i in range(n_agents):
+                next_ind_rows[i] = row_of[s_next]
+            if learn:
+                kernels.update(joint_q, ind_q, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
+                               global_reward, coordinated_of[s_next], row_of[s_next], next_ind_rows, False,
+                               alpha, gamma, share_scheme, scratch)
+            if steps >= max_steps:
+                break
+            s = s_next
+            coordinated = coordinated_of[s]
+            for i in range(n_agents):
+                ind_rows[i] = next_ind_rows[i]
+        out_steps[episode] = steps
+        out_returns[episode] = episode_return
+        out_terminated[episode] = terminated

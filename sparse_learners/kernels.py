@@ -1,0 +1,193 @@
+"""The update equations and the action selection, each written once, compiled with numba.
+
+Both the generic loop (which calls these kernels from Python, one call per step) and the
+compiled engine (which calls them inline) run this code, so the two paths produce
+bitwise-identical tables from the same random numbers.
+
+Table layout, shared by all three learners:
+
+- ``joint_q``: float64 ``(n_joint_rows, n_joint_actions)``, one row per coordinated
+  state, columns the joint actions in row-major order (``a_0`` slowest).
+- ``ind_q``: float64 ``(n_ind_rows, n_agents, max_actions)``, one row per uncoordinated
+  state (or per observation, for observation-keyed independent learners); agent ``i``
+  uses ``ind_q[row_i, i, :n_actions[i]]``.
+
+A *situation* is ``(coordinated, joint_row, ind_rows)``: whether joint values are used,
+the row in ``joint_q`` if so, else each agent's row in ``ind_q`` (int64 ``(n_agents,)``).
+
+Action selection consumes exactly one uniform number per agent, whatever the mode:
+callers draw ``n_agents`` uniforms in ``[0, 1)`` per decision (the compiled engine and the
+generic loop draw them from the same stream in the same order).
+"""
+
+import math
+
+from numba import njit
+
+GREEDY, BOLTZMANN, EPSILON_GREEDY = 0, 1, 2
+SHARE_EQUAL, SHARE_REWARD, SHARE_Q = 0, 1, 2
+SHARE_SCHEMES = {"equal": SHARE_EQUAL, "reward": SHARE_REWARD, "q": SHARE_Q}
+
+
+@njit(cache=True)
+def _row_max(row, n):
+    best = row[0]
+    for a in range(1, n):
+        if row[a] > best:
+            best = row[a]
+    return best
+
+
+@njit(cache=True)
+def _greedy(row, n, u):
+    """The ``int(u * k)``-th of the ``k`` maximal entries of ``row[:n]`` (uniform tie-breaking)."""
+    best = _row_max(row, n)
+    n_best = 0
+    for a in range(n):
+        if row[a] == best:
+            n_best += 1
+    pick = int(u * n_best)
+    for a in range(n):
+        if row[a] == best:
+            if pick == 0:
+                return a
+            pick -= 1
+    return n - 1  # unreachable
+
+
+@njit(cache=True)
+def choose(row, n, u, mode, temperature, epsilon, scratch):
+    """One action in ``0 .. n - 1`` from values ``row[:n]`` with one uniform ``u``.
+
+    Boltzmann (Eq. 7): ``P(a) = exp(Q_a / T) / sum_b exp(Q_b / T)``, computed as
+    ``exp((Q_a - max Q) / T)`` and inverted at ``u`` times the total. Greedy: a maximal
+    entry, ties broken uniformly. Epsilon-greedy: with probability ``epsilon`` a uniform
+    action (``u < epsilon``), else greedy with ``(u - epsilon) / (1 - epsilon)``.
+    ``scratch`` is a float64 buffer of length >= ``n``.
+    """
+    if mode == BOLTZMANN:
+        best = _row_max(row, n)
+        total = 0.0
+        for a in range(n):
+            weight = math.exp((row[a] - best) / temperature)
+            scratch[a] = weight
+            total += weight
+        threshold = u * total
+        acc = 0.0
+        for a in range(n):
+            acc += scratch[a]
+            if acc > threshold:
+                return a
+        return n - 1  # u * total rounded up to total
+    if mode == EPSILON_GREEDY:
+        if u < epsilon:
+            return int(u / epsilon * n)
+        return _greedy(row, n, (u - epsilon) / (1.0 - epsilon))
+    return _greedy(row, n, u)
+
+
+@njit(cache=True)
+def joint_index(actions, n_actions):
+    """Row-major index of the joint action ``actions`` (``a_0`` slowest)."""
+    index = 0
+    for i in range(len(n_actions)):
+        index = index * n_actions[i] + actions[i]
+    return index
+
+
+@njit(cache=True)
+def select(joint_q, ind_q, n_actions, coordinated, joint_row, ind_rows, uniforms, mode, temperature, epsilon,
+           actions_out, scratch):
+    """Write each agent's action for a situation into ``actions_out`` (int64 ``(n_agents,)``).
+
+    Coordinated: one joint action from ``joint_q[joint_row]`` with ``uniforms[0]`` (the
+    paper's shared random number: all agents take the same decision). Otherwise agent
+    ``i`` chooses from its own values with ``uniforms[i]``.
+    """
+    n_agents = len(n_actions)
+    if coordinated:
+        a = choose(joint_q[joint_row], joint_q.shape[1], uniforms[0], mode, temperature, epsilon, scratch)
+        for i in range(n_agents - 1, -1, -1):
+            actions_out[i] = a % n_actions[i]
+            a //= n_actions[i]
+    else:
+        for i in range(n_agents):
+            row = ind_q[ind_rows[i], i]
+            actions_out[i] = choose(row, n_actions[i], uniforms[i], mode, temperature, epsilon, scratch)
+
+
+@njit(cache=True)
+def shares(scheme, rewards, taken_values, out):
+    """Each agent's share of the joint value backed up by Eq. 6, written into ``out``.
+
+    ``equal``: ``1 / n``. ``reward``: ``|r_i| / sum_j |r_j|``. ``q``:
+    ``|Q_i(s, a_i)| / sum_j |Q_j(s, a_j)|``. Magnitudes keep every share in ``[0, 1]``
+    with a sum of 1 whatever the signs; when the denominator is 0 the shares are equal.
+    """
+    n = len(out)
+    total = 0.0
+    if scheme == SHARE_REWARD:
+        for i in range(n):
+            out[i] = abs(rewards[i])
+            total += out[i]
+    elif scheme == SHARE_Q:
+        for i in range(n):
+            out[i] = abs(taken_values[i])
+            total += out[i]
+    if total == 0.0:
+        for i in range(n):
+            out[i] = 1.0 / n
+    else:
+        for i in range(n):
+            out[i] = out[i] / total
+
+
+@njit(cache=True)
+def update(joint_q, ind_q, n_actions, coordinated, joint_row, ind_rows, actions, rewards, global_reward,
+           next_coordinated, next_joint_row, next_ind_rows, terminated, alpha, gamma, share_scheme, scratch):
+    """One Q-learning update of the values held for ``(situation, actions)``; section 3's four cases.
+
+    With ``Q := (1 - alpha) Q + alpha [target]``:
+
+    - coordinated -> coordinated (Eq. 4): ``target = R + gamma max_a' Q(s', a')``
+    - coordinated -> uncoordinated (Eq. 5): ``target = R + gamma sum_i max_a' Q_i(s', a')``
+    - uncoordinated -> uncoordinated (Eq. 3), per agent: ``target = r_i + gamma max_a' Q_i(s', a')``
+    - uncoordinated -> coordinated (Eq. 6), per agent:
+      ``target = r_i + gamma share_i max_a' Q(s', a')``
+
+    ``R`` is ``global_reward``, ``r_i`` = ``rewards[i]`` (float64 ``(n_agents,)``). A
+    terminated transition backs up no future value (``target = R`` or ``r_i``).
+    ``scratch`` is a float64 buffer of length >= ``3 * n_agents``.
+    """
+    n_agents = len(n_actions)
+    if coordinated:
+        target = global_reward
+        if not terminated:
+            if next_coordinated:
+                target += gamma * _row_max(joint_q[next_joint_row], joint_q.shape[1])
+            else:
+                future = 0.0
+                for i in range(n_agents):
+                    future += _row_max(ind_q[next_ind_rows[i], i], n_actions[i])
+                target += gamma * future
+        a = joint_index(actions, n_actions)
+        joint_q[joint_row, a] = (1.0 - alpha) * joint_q[joint_row, a] + alpha * target
+        return
+    # Every agent's target is computed before any value changes (Eq. 6's Q-proportional
+    # shares read the values of the actions just taken). scratch holds
+    # [targets (n) | shares (n) | values of the actions taken (n)].
+    if not terminated and next_coordinated:
+        for i in range(n_agents):
+            scratch[2 * n_agents + i] = ind_q[ind_rows[i], i, actions[i]]
+        shares(share_scheme, rewards, scratch[2 * n_agents : 3 * n_agents], scratch[n_agents : 2 * n_agents])
+        joint_max = _row_max(joint_q[next_joint_row], joint_q.shape[1])
+        for i in range(n_agents):
+            scratch[i] = rewards[i] + gamma * scratch[n_agents + i] * joint_max
+    else:
+        for i in range(n_agents):
+            scratch[i] = rewards[i]
+            if not terminated:
+                scratch[i] += gamma * _row_max(ind_q[next_ind_rows[i], i], n_actions[i])
+    for i in range(n_agents):
+        q = ind_q[ind_rows[i], i, actions[i]]
+        ind_q[ind_rows[i], i, actions[i]] = (1.0 - alpha) * q + alpha * scratch[i]

@@ -1,0 +1,568 @@
+"""Independent, MDP (joint-action) and sparse tabular Q-learners for any PettingZoo ParallelEnv.
+
+All three are one learner with a different answer to "which states are coordinated?":
+joint values (one table over the joint action, updated with the global reward) where a
+state is coordinated, each agent's own values (updated with its local reward) elsewhere,
+and the four update rules of Kok & Vlassis section 3 between them
+(:func:`sparse_learners.kernels.update`). Independent learners coordinate nowhere, MDP
+learners everywhere.
+
+States are keyed by the env's global ``state()``. If the env offers the *exact state
+protocol* (``n_states`` and ``state_from_index(i)`` on ``env.unwrapped``), every state is
+enumerated at construction, the predicate evaluated once per state, and the tables sized
+exactly; otherwise rows are added as states are visited. If it also offers
+``compiled_model()`` (see :mod:`sparse_learners.engine`), ``learn`` and ``evaluate`` run
+in the compiled engine.
+"""
+
+import json
+import math
+from numbers import Integral, Real
+
+import numpy as np
+
+from sparse_learners import engine, kernels
+from sparse_learners.spaces import action_counts, key_encoder
+
+FORMAT_VERSION = 1
+_EXPLORATION = {"boltzmann": kernels.BOLTZMANN, "epsilon_greedy": kernels.EPSILON_GREEDY}
+
+
+class TabularLearners:
+    """Common machinery; use :class:`IndependentLearners`, :class:`MDPLearners` or
+    :class:`SparseTabularLearners`.
+
+    Args:
+        env: a PettingZoo ParallelEnv with Discrete action spaces and a global ``state()``.
+        coordinated: callable ``predicate(state) -> bool`` on the env's global state.
+        alpha: learning rate in (0, 1]. gamma: discount in [0, 1).
+        temperature: Boltzmann temperature T > 0 (Eq. 7).
+        initial_q: the value every table entry starts at.
+        exploration: ``"boltzmann"`` (the paper's) or ``"epsilon_greedy"`` (with ``epsilon``).
+        shares: how Eq. 6 divides a joint value among agents: ``"equal"``, ``"reward"``, ``"q"``.
+        seed: seeds the agents' exploration and, on the first ``learn``, the env.
+        state_encoder: maps a state to a tuple of ints, for state spaces other than
+            Discrete/MultiDiscrete/Tuple.
+    """
+
+    def __init__(self, env, *, coordinated, alpha=0.3, gamma=0.9, temperature=0.4, initial_q=0.0,
+                 exploration="boltzmann", epsilon=0.1, shares="equal", seed=None, state_encoder=None,
+                 _observation_keys=False, _observation_encoders=None):
+        _check_number("alpha", alpha, 0.0, 1.0, low_open=True)
+        _check_number("gamma", gamma, 0.0, 1.0, high_open=True)
+        _check_number("temperature", temperature, 0.0, math.inf, low_open=True, high_open=True)
+        _check_number("epsilon", epsilon, 0.0, 1.0)
+        _check_number("initial_q", initial_q, -math.inf, math.inf, low_open=True, high_open=True)
+        if exploration not in _EXPLORATION:
+            raise ValueError(f"exploration must be one of {sorted(_EXPLORATION)}, got {exploration!r}")
+        if shares not in kernels.SHARE_SCHEMES:
+            raise ValueError(f"shares must be one of {sorted(kernels.SHARE_SCHEMES)}, got {shares!r}")
+        if not callable(coordinated):
+            raise TypeError(f"coordinated must be a callable predicate on the global state, got {coordinated!r}")
+        self.alpha, self.gamma, self.temperature = float(alpha), float(gamma), float(temperature)
+        self.initial_q, self.epsilon = float(initial_q), float(epsilon)
+        self.exploration, self.shares = exploration, shares
+        self.coordinated = coordinated
+        self.agents = list(env.possible_agents)
+        counts, self._action_starts = action_counts(env, self.agents)
+        self.n_actions = np.array(counts, dtype=np.int64)
+        self._n_joint_actions = int(np.prod(self.n_actions))
+        self._observation_keys = _observation_keys
+        self._encode_state = state_encoder or key_encoder(env.state_space, "state")
+        if _observation_keys:
+            self._encode_observation = _observation_encoders or [
+                key_encoder(env.observation_space(agent), f"observation of {agent}") for agent in self.agents
+            ]
+        seeds = np.random.SeedSequence(seed)
+        self._rng = np.random.default_rng(seeds.spawn(1)[0])
+        self._env_seed = int(seeds.spawn(1)[0].generate_state(1, np.uint32)[0])
+        self._engine_env_rng = None  # the engine's game stream, created on its first learn
+        self.episodes_trained = 0
+
+        # key -> (coordinated, row); for observation keys one dict per agent, key -> row.
+        self._rows = {}
+        self._obs_rows = [{} for _ in self.agents]
+        self._n_joint_rows = 0
+        self._n_ind_rows = 0
+        self._exact = False
+        base = env.unwrapped
+        if not _observation_keys and hasattr(base, "n_states") and hasattr(base, "state_from_index"):
+            self._enumerate_states(base)
+        self._allocate(self._n_joint_rows, self._n_ind_rows)
+        self._scratch = np.empty(max(self._n_joint_actions, int(self.n_actions.max()), 3 * len(self.agents)))
+
+    # -- representation --
+    @property
+    def n_values(self):
+        """Number of state-action values held (joint entries plus individual entries)."""
+        if self._observation_keys:
+            return sum(len(rows) * int(n) for rows, n in zip(self._obs_rows, self.n_actions))
+        return self._n_joint_rows * self._n_joint_actions + self._n_ind_rows * int(self.n_actions.sum())
+
+    def _enumerate_states(self, base):
+        """Exact tables: every state's key, situation, and the index arrays the engine uses."""
+        n_states = int(base.n_states)
+        self._index_coordinated = np.zeros(n_states, dtype=np.bool_)
+        self._index_row = np.zeros(n_states, dtype=np.int64)
+        for index in range(n_states):
+            state = base.state_from_index(index)
+            coordinated, row = self._add_state(self._encode_state(state), state)
+            self._index_coordinated[index] = coordinated
+            self._index_row[index] = row
+        self._exact = True
+
+    def _add_state(self, key, state):
+        coordinated = self._evaluate_predicate(state)
+        if coordinated:
+            row = self._n_joint_rows
+            self._n_joint_rows += 1
+        else:
+            row = self._n_ind_rows
+            self._n_ind_rows += 1
+        self._rows[key] = (coordinated, row)
+        return coordinated, row
+
+    def _evaluate_predicate(self, state):
+        try:
+            answer = self.coordinated(state)
+        except Exception as error:
+            raise RuntimeError(f"the coordination predicate raised on state {state!r}: {error!r}") from error
+        if not isinstance(answer, (bool, np.bool_)):
+            raise TypeError(f"the coordination predicate must return a bool, got {answer!r} on state {state!r}")
+        return bool(answer)
+
+    def _allocate(self, joint_rows, ind_rows):
+        self._joint_q = np.full((joint_rows, self._n_joint_actions), self.initial_q)
+        self._ind_q = np.full((ind_rows, len(self.agents), int(self.n_actions.max())), self.initial_q)
+
+    def _grow(self):
+        """Make room for the rows just added (growing tables double their capacity)."""
+        if self._n_joint_rows > len(self._joint_q):
+            extra = np.full((max(self._n_joint_rows, 2 * len(self._joint_q)) - len(self._joint_q),
+                             self._n_joint_actions), self.initial_q)
+            self._joint_q = np.concatenate([self._joint_q, extra])
+        n_ind = max([self._n_ind_rows] + [len(rows) for rows in self._obs_rows])
+        if n_ind > len(self._ind_q):
+            shape = (max(n_ind, 2 * len(self._ind_q)) - len(self._ind_q),) + self._ind_q.shape[1:]
+            self._ind_q = np.concatenate([self._ind_q, np.full(shape, self.initial_q)])
+
+    def _situation(self, observations, state, ind_rows):
+        """``(coordinated, joint_row)`` of a situation, writing each agent's row into ``ind_rows``.
+
+        Unseen states get rows (growing tables) once the predicate has answered.
+        """
+        if self._observation_keys:
+            for i, agent in enumerate(self.agents):
+                rows = self._obs_rows[i]
+                key = self._encode_observation[i](observations[agent])
+                row = rows.get(key)
+                if row is None:
+                    row = rows[key] = len(rows)
+                    self._grow()
+                ind_rows[i] = row
+            return False, 0
+        key = self._encode_state(state)
+        found = self._rows.get(key)
+        if found is None:
+            if self._exact:
+                raise ValueError(f"state {state!r} is not one of the env's n_states enumerated states")
+            found = self._add_state(key, state)
+            self._grow()
+        coordinated, row = found
+        ind_rows[:] = row
+        return coordinated, row
+
+    # -- acting --
+    def act(self, observations, state, *, explore=False):
+        """Actions ``{agent: action}`` for the situation; greedy (ties broken at random)
+        unless ``explore``. Draws from the learner's own stream."""
+        self._check_agents(observations)
+        ind_rows = np.empty(len(self.agents), dtype=np.int64)
+        coordinated, row = self._situation(observations, state, ind_rows)
+        actions = np.empty(len(self.agents), dtype=np.int64)
+        mode = _EXPLORATION[self.exploration] if explore else kernels.GREEDY
+        kernels.select(self._joint_q, self._ind_q, self.n_actions, coordinated, row, ind_rows,
+                       self._rng.random(len(self.agents)), mode, self.temperature, self.epsilon, actions,
+                       self._scratch)
+        return self._action_dict(actions)
+
+    def values(self, observations, state):
+        """The values held for a situation (copies).
+
+        ``{"joint": array of shape (|A_1|, ..., |A_n|)}`` where joint values are used,
+        else ``{agent: array of shape (|A_i|,)}``.
+        """
+        self._check_agents(observations)
+        ind_rows = np.empty(len(self.agents), dtype=np.int64)
+        coordinated, row = self._situation(observations, state, ind_rows)
+        if coordinated:
+            return {"joint": self._joint_q[row].reshape(tuple(self.n_actions)).copy()}
+        return {agent: self._ind_q[ind_rows[i], i, : self.n_actions[i]].copy() for i, agent in enumerate(self.agents)}
+
+    def update(self, observations, state, actions, rewards, next_observations, next_state, *, terminated,
+               global_reward=None):
+        """One update (Eq. 3-6) from a transition, for driving the loop yourself.
+
+        ``actions`` and ``rewards`` are dicts over the agents; ``global_reward`` defaults
+        to the sum of the local rewards; a ``terminated`` transition does not bootstrap.
+        """
+        self._check_agents(observations)
+        self._check_agents(next_observations)
+        action_array = self._action_array(actions)
+        reward_array = np.array([float(rewards[agent]) for agent in self._checked(rewards, "rewards")])
+        if global_reward is None:
+            global_reward = float(reward_array.sum())
+        rows = np.empty(len(self.agents), dtype=np.int64)
+        next_rows = np.empty(len(self.agents), dtype=np.int64)
+        coordinated, row = self._situation(observations, state, rows)
+        next_coordinated, next_row = self._situation(next_observations, next_state, next_rows)
+        kernels.update(self._joint_q, self._ind_q, self.n_actions, coordinated, row, rows, action_array,
+                       reward_array, float(global_reward), next_coordinated, next_row, next_rows, bool(terminated),
+                       self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], self._scratch)
+
+    # -- training and evaluation --
+    def learn(self, env, episodes, *, callback=None, backend="auto"):
+        """Train for ``episodes`` episodes with exploration; returns per-episode statistics.
+
+        ``backend``: ``"compiled"`` (the engine; needs the exact state protocol and
+        ``compiled_model()``), ``"python"`` (the generic loop over the ParallelEnv API)
+        or ``"auto"`` (compiled when available). Both give identical tables from the same
+        seed. ``callback(learner, episode, stats)`` is called after every episode.
+        The first call seeds the env from the learner's seed; later calls continue.
+
+        Returns ``{"steps": int64 (episodes,), "returns": float64 (episodes,),
+        "terminated": bool (episodes,)}`` (``returns``: the global reward summed).
+        """
+        _check_count("episodes", episodes)
+        model = self._model(env, backend)
+        stats = _empty_stats(episodes)
+        if model is not None:
+            if self._engine_env_rng is None:
+                self._engine_env_rng = np.random.default_rng(self._env_seed)
+            chunk = 1 if callback is not None else episodes
+            for first in range(0, episodes, chunk):
+                part = {k: v[first : first + chunk] for k, v in stats.items()}
+                self._run_engine(model, len(part["steps"]), part, learn=True, env_rng=self._engine_env_rng,
+                                 rng=self._rng, starts=None, max_steps=model.max_steps)
+                self.episodes_trained += len(part["steps"])
+                if callback is not None:
+                    callback(self, self.episodes_trained - 1, _episode_stats(part, 0))
+            return stats
+        mode = _EXPLORATION[self.exploration]
+        for episode in range(episodes):
+            seed = self._env_seed if self.episodes_trained == 0 else None
+            self._run_python_episode(env, seed, None, mode, self._rng, True, None, stats, episode)
+            self.episodes_trained += 1
+            if callback is not None:
+                callback(self, self.episodes_trained - 1, _episode_stats(stats, episode))
+        return stats
+
+    def evaluate(self, env, episodes=None, *, starts=None, repeats=1, max_steps=None, seed=0, backend="auto"):
+        """Greedy episodes (no exploration, no learning) with their own random streams.
+
+        Either ``episodes`` random starts, or each reset-options dict in ``starts`` run
+        ``repeats`` times (in order: start 0 ``repeats`` times, then start 1, ...).
+        ``max_steps`` caps an episode (default: the env's own truncation). ``seed`` seeds
+        the game and the tie-breaking; the training streams are untouched.
+
+        Returns per-episode ``steps``, ``returns``, ``terminated`` arrays and the summaries
+        ``mean_steps``, ``terminated_fraction`` and ``mean_return``.
+        """
+        if starts is None:
+            if episodes is None:
+                raise ValueError("evaluate needs episodes (random starts) or starts")
+            _check_count("episodes", episodes)
+            n_episodes = episodes
+        else:
+            starts = list(starts)
+            if episodes is not None or not starts:
+                raise ValueError("pass either episodes or a non-empty list of starts, not both")
+            _check_count("repeats", repeats)
+            n_episodes = len(starts) * repeats
+        if max_steps is not None:
+            _check_count("max_steps", max_steps)
+        env_seed, tie_seed = np.random.SeedSequence(seed).spawn(2)
+        env_seed = int(env_seed.generate_state(1, np.uint32)[0])
+        tie_rng = np.random.default_rng(tie_seed)
+        stats = _empty_stats(n_episodes)
+        model = self._model(env, backend)
+        if model is not None:
+            cap = model.max_steps if max_steps is None else min(max_steps, model.max_steps)
+            start_states = None
+            if starts is not None:
+                start_states = np.repeat(np.array([model.start_state(s) for s in starts], dtype=np.int64), repeats, axis=0)
+            self._run_engine(model, n_episodes, stats, learn=False, env_rng=np.random.default_rng(env_seed),
+                             rng=tie_rng, starts=start_states, max_steps=cap)
+        else:
+            for episode in range(n_episodes):
+                options = None if starts is None else starts[episode // repeats]
+                self._run_python_episode(env, env_seed if episode == 0 else None, options, kernels.GREEDY,
+                                         tie_rng, False, max_steps, stats, episode)
+        stats["mean_steps"] = float(stats["steps"].mean())
+        stats["terminated_fraction"] = float(stats["terminated"].mean())
+        stats["mean_return"] = float(stats["returns"].mean())
+        return stats
+
+    def _model(self, env, backend):
+        if backend not in ("auto", "compiled", "python"):
+            raise ValueError(f'backend must be "auto", "compiled" or "python", got {backend!r}')
+        base = env.unwrapped
+        available = self._exact and hasattr(base, "compiled_model")
+        if backend == "compiled" and not available:
+            raise ValueError("the compiled backend needs an env with the exact state protocol and compiled_model()"
+                             " (and state-keyed tables)")
+        if backend == "python" or not available:
+            return None
+        model = base.compiled_model()
+        if model.n_states != len(self._index_row) or list(model.n_actions) != list(self.n_actions):
+            raise ValueError("the env's compiled model does not match this learner's tables")
+        return model
+
+    def _run_engine(self, model, n_episodes, stats, *, learn, env_rng, rng, starts, max_steps):
+        mode = _EXPLORATION[self.exploration] if learn else kernels.GREEDY
+        if starts is None:
+            starts = np.empty((0, model.state_size), dtype=np.int64)
+        engine.run_episodes(model.reset, model.step, model.index, model.data, model.state_size, starts, n_episodes,
+                            max_steps, env_rng, rng, self._joint_q, self._ind_q, self.n_actions,
+                            self._index_coordinated, self._index_row, mode, self.temperature, self.epsilon, learn,
+                            self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], stats["steps"],
+                            stats["returns"], stats["terminated"])
+
+    def _run_python_episode(self, env, seed, options, mode, rng, learn, max_steps, stats, episode):
+        """One episode through the ParallelEnv API (the generic loop); fills ``stats[episode]``."""
+        n = len(self.agents)
+        agents = self.agents
+        observations, _ = env.reset(seed=seed, options=options)
+        rows, next_rows = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+        coordinated, row = self._situation(observations, env.state(), rows)
+        actions = np.empty(n, dtype=np.int64)
+        uniforms = np.empty(n)
+        share_scheme = kernels.SHARE_SCHEMES[self.shares]
+        steps, episode_return, terminated = 0, 0.0, False
+        while True:
+            rng.random(out=uniforms)
+            kernels.select(self._joint_q, self._ind_q, self.n_actions, coordinated, row, rows, uniforms, mode,
+                           self.temperature, self.epsilon, actions, self._scratch)
+            observations, rewards, terminations, truncations, infos = env.step(self._action_dict(actions))
+            steps += 1
+            reward_array = np.array([rewards[agent] for agent in agents], dtype=np.float64)
+            global_reward = infos[agents[0]].get("global_reward", float(reward_array.sum()))
+            episode_return += global_reward
+            terminated = any(terminations.values())
+            ended = terminated or any(truncations.values())
+            if not ended and set(env.agents) != set(agents):
+                raise RuntimeError("tabular learners need all agents to act until the episode ends together")
+            capped = max_steps is not None and steps >= max_steps
+            if learn:
+                if terminated:
+                    # No bootstrap, and no lookup: a terminal configuration need not be a state.
+                    next_coordinated, next_row = False, 0
+                    next_rows[:] = rows
+                else:
+                    next_coordinated, next_row = self._situation(observations, env.state(), next_rows)
+                kernels.update(self._joint_q, self._ind_q, self.n_actions, coordinated, row, rows, actions,
+                               reward_array, global_reward, next_coordinated, next_row, next_rows, terminated,
+                               self.alpha, self.gamma, share_scheme, self._scratch)
+            if ended or capped:
+                break
+            if not learn:
+                next_coordinated, next_row = self._situation(observations, env.state(), next_rows)
+            coordinated, row = next_coordinated, next_row
+            rows, next_rows = next_rows, rows
+        stats["steps"][episode] = steps
+        stats["returns"][episode] = episode_return
+        stats["terminated"][episode] = terminated
+
+    # -- helpers --
+    def _check_agents(self, mapping):
+        self._checked(mapping, "observations")
+
+    def _checked(self, mapping, what):
+        if not hasattr(mapping, "keys"):
+            raise TypeError(f"{what} must be a dict keyed by agent, got {type(mapping).__name__}")
+        missing = [a for a in self.agents if a not in mapping]
+        unknown = [a for a in mapping if a not in self.agents]
+        if missing or unknown:
+            raise ValueError(f"{what} must have exactly the agents {self.agents}: missing {missing}, unknown {unknown}")
+        return self.agents
+
+    def _action_dict(self, actions):
+        return {agent: int(actions[i]) + self._action_starts[i] for i, agent in enumerate(self.agents)}
+
+    def _action_array(self, actions):
+        array = np.empty(len(self.agents), dtype=np.int64)
+        for i, agent in enumerate(self._checked(actions, "actions")):
+            a = actions[agent]
+            if isinstance(a, (bool, np.bool_)) or not isinstance(a, Integral):
+                raise TypeError(f"action of {agent} must be an integer, got {a!r}")
+            index = int(a) - self._action_starts[i]
+            if not 0 <= index < self.n_actions[i]:
+                raise ValueError(f"action of {agent} out of range: {a!r}")
+            array[i] = index
+        return array
+
+    # -- persistence --
+    def save(self, path):
+        """Write the learner to a numpy ``.npz`` archive (format version :data:`FORMAT_VERSION`)."""
+        keys = list(self._rows) if not self._observation_keys else []
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "class": type(self).__name__,
+            "agents": self.agents,
+            "n_actions": self.n_actions.tolist(),
+            "action_starts": self._action_starts,
+            "hyperparameters": {
+                "alpha": self.alpha, "gamma": self.gamma, "temperature": self.temperature,
+                "initial_q": self.initial_q, "exploration": self.exploration, "epsilon": self.epsilon,
+                "shares": self.shares,
+            },
+            "exact": self._exact,
+            "observation_keys": self._observation_keys,
+            "episodes_trained": self.episodes_trained,
+            "state_keys": [list(k) for k in keys],
+            "state_situations": [list(self._rows[k]) for k in keys],
+            "observation_rows": [[[list(k), r] for k, r in rows.items()] for rows in self._obs_rows],
+            "rng_state": self._rng.bit_generator.state,
+            "env_seed": self._env_seed,
+        }
+        arrays = {
+            "meta": np.array(json.dumps(meta)),
+            "joint_q": self._joint_q[: self._n_joint_rows],
+            "ind_q": self._ind_q[: max([self._n_ind_rows] + [len(r) for r in self._obs_rows])],
+        }
+        if self._exact:
+            arrays["index_coordinated"] = self._index_coordinated
+            arrays["index_row"] = self._index_row
+        with open(path, "wb") as f:
+            np.savez(f, **arrays)
+
+    @classmethod
+    def load(cls, path, *, coordinated=None):
+        """Read a learner written by :meth:`save`; raises ``ValueError`` on a corrupt,
+        foreign or mismatched file. ``coordinated`` is needed only to keep growing
+        tables (states unseen at save time); without it such a state raises."""
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                meta = json.loads(str(archive["meta"]))
+                arrays = {name: archive[name] for name in archive.files if name != "meta"}
+        except (OSError, ValueError, KeyError, json.JSONDecodeError) as error:
+            raise ValueError(f"{path}: not a readable learner archive ({error})") from error
+        if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
+            version = meta.get("format_version") if isinstance(meta, dict) else None
+            raise ValueError(f"{path}: format version {version!r}, this library reads {FORMAT_VERSION}")
+        if meta.get("class") != cls.__name__:
+            raise ValueError(f"{path} holds a {meta.get('class')}, not a {cls.__name__}")
+        learner = cls.__new__(cls)
+        try:
+            learner._restore(meta, arrays, coordinated)
+        except (KeyError, TypeError, ValueError, IndexError) as error:
+            raise ValueError(f"{path}: inconsistent learner archive ({error!r})") from error
+        return learner
+
+    def _restore(self, meta, arrays, coordinated):
+        h = meta["hyperparameters"]
+        self.alpha, self.gamma, self.temperature = h["alpha"], h["gamma"], h["temperature"]
+        self.initial_q, self.exploration, self.epsilon, self.shares = h["initial_q"], h["exploration"], h["epsilon"], h["shares"]
+        self.coordinated = coordinated if coordinated is not None else _unknown_state
+        self.agents = list(meta["agents"])
+        self.n_actions = np.array(meta["n_actions"], dtype=np.int64)
+        self._action_starts = list(meta["action_starts"])
+        self._n_joint_actions = int(np.prod(self.n_actions))
+        self._observation_keys = bool(meta["observation_keys"])
+        self._exact = bool(meta["exact"])
+        self.episodes_trained = int(meta["episodes_trained"])
+        self._rng = np.random.default_rng()
+        self._rng.bit_generator.state = meta["rng_state"]
+        self._env_seed = int(meta["env_seed"])
+        self._engine_env_rng = None
+        self._rows = {tuple(k): (bool(c), int(r)) for k, (c, r) in zip(meta["state_keys"], meta["state_situations"])}
+        self._obs_rows = [{tuple(k): int(r) for k, r in rows} for rows in meta["observation_rows"]]
+        self._n_joint_rows = sum(1 for c, _ in self._rows.values() if c)
+        self._n_ind_rows = len(self._rows) - self._n_joint_rows
+        self._joint_q = np.array(arrays["joint_q"], dtype=np.float64)
+        self._ind_q = np.array(arrays["ind_q"], dtype=np.float64)
+        n_ind = max([self._n_ind_rows] + [len(r) for r in self._obs_rows])
+        if self._joint_q.shape != (self._n_joint_rows, self._n_joint_actions) or self._ind_q.shape != (
+            n_ind, len(self.agents), int(self.n_actions.max())
+        ):
+            raise ValueError("table shapes do not match the stored states")
+        if self._exact:
+            self._index_coordinated = arrays["index_coordinated"].astype(np.bool_)
+            self._index_row = arrays["index_row"].astype(np.int64)
+        self._encode_state = _as_key
+        self._encode_observation = [_as_key] * len(self.agents)
+        self._scratch = np.empty(max(self._n_joint_actions, int(self.n_actions.max()), 3 * len(self.agents)))
+
+
+class IndependentLearners(TabularLearners):
+    """Independent learners (IL): each agent its own ``Q_i(s, a_i)``, Eq. 3 with its local reward.
+
+    ``key="state"`` (the paper's: tables over the global state) or ``"observation"``
+    (each agent's table over its own observation, for partially observable envs; the
+    generic loop only).
+    """
+
+    def __init__(self, env, *, key="state", observation_encoders=None, **kwargs):
+        if key not in ("state", "observation"):
+            raise ValueError(f'key must be "state" or "observation", got {key!r}')
+        super().__init__(env, coordinated=_never, _observation_keys=key == "observation",
+                         _observation_encoders=observation_encoders, **kwargs)
+
+
+class MDPLearners(TabularLearners):
+    """MDP learners: one table over the global state and the joint action, Eq. 4 with the
+    global reward; the joint action is chosen once for all agents."""
+
+    def __init__(self, env, **kwargs):
+        super().__init__(env, coordinated=_always, **kwargs)
+
+
+class SparseTabularLearners(TabularLearners):
+    """Sparse tabular Q-learning: joint values in the states where ``coordinated(state)``
+    is true, individual values elsewhere, Eq. 3-6 between them (``shares`` for Eq. 6)."""
+
+    def __init__(self, env, *, coordinated, **kwargs):
+        super().__init__(env, coordinated=coordinated, **kwargs)
+
+
+def _never(state):
+    return False
+
+
+def _always(state):
+    return True
+
+
+def _unknown_state(state):
+    raise ValueError("state unseen when the learner was saved; pass coordinated= to load()")
+
+
+def _as_key(x):
+    """Key of a state or observation after loading: its integers flattened in order, which
+    is what :func:`sparse_learners.spaces.key_encoder` gives for the spaces it supports."""
+    if isinstance(x, (tuple, list)):
+        return tuple(v for part in x for v in _as_key(part))
+    return tuple(int(v) for v in np.ravel(x))
+
+
+def _check_number(name, value, low, high, *, low_open=False, high_open=False):
+    if isinstance(value, bool) or not isinstance(value, Real) or math.isnan(value):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    below = value <= low if low_open else value < low
+    above = value >= high if high_open else value > high
+    if below or above:
+        interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
+        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+
+
+def _check_count(name, value):
+    if isinstance(value, bool) or not isinstance(value, Integral) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+def _empty_stats(n):
+    return {"steps": np.zeros(n, dtype=np.int64), "returns": np.zeros(n), "terminated": np.zeros(n, dtype=np.bool_)}
+
+
+def _episode_stats(stats, i):
+    return {"steps": int(stats["steps"][i]), "return": float(stats["returns"][i]), "terminated": bool(stats["terminated"][i])}
