@@ -226,7 +226,7 @@ class PredatorPreyEnv(ParallelEnv):
     def state_index(self, state):
         """Index in ``0 .. n_states - 1`` of a global state (inverse of :meth:`state_from_index`)."""
         state = np.asarray(state)
-        if state.shape != (4,) or not self.state_space.contains(state.astype(np.int64)):
+        if state.shape != (4,) or state.dtype.kind not in "iu" or not self.state_space.contains(state.astype(np.int64)):
             raise ValueError(f"not a state of this environment: {state!r}")
         g = self.grid_size
         r0 = int(state[1]) * g + int(state[0])

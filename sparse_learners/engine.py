@@ -24,15 +24,18 @@ def _scratch_size(joint_q, n_actions):
     return max(joint_q.shape[1], np.max(n_actions), 3 * len(n_actions))
 
 
-@njit
+# Not cached: numba cannot cache a function whose arguments are other compiled functions,
+# so each process compiles it once (a few seconds); nogil lets threads run it in parallel.
+@njit(nogil=True)
 def run_episodes(reset, step, index, data, state_size, starts, n_episodes, max_steps, env_rng, rng,
-                 joint_q, ind_q, n_actions, coordinated_of, row_of, mode, temperature, epsilon,
+                 joint_q, ind_flat, n_actions, coordinated_of, row_of, mode, temperature, epsilon,
                  learn, alpha, gamma, share_scheme, out_steps, out_returns, out_terminated):
     """Run ``n_episodes`` episodes; learn from them if ``learn``.
 
     Episode ``k`` starts from ``starts[k % len(starts)]`` (int64 ``(n_starts, state_size)``)
     or, when ``starts`` has no rows, from ``reset``. ``env_rng`` drives the game, ``rng``
-    the agents (one uniform per agent per decision). ``coordinated_of`` / ``row_of``
+    the agents (one uniform per agent per decision). ``joint_q`` and ``ind_flat`` are
+    the tables in the kernels' layout (:mod:`sparse_learners.kernels`). ``coordinated_of`` / ``row_of``
     (``(n_states,)``) map a state index to its situation. Episodes end on termination
     or after ``max_steps`` steps (truncation: the last update bootstraps). Per-episode
     steps, global return and termination go to ``out_*`` (length ``n_episodes``).
@@ -60,7 +63,7 @@ def run_episodes(reset, step, index, data, state_size, starts, n_episodes, max_s
         while True:
             for i in range(n_agents):
                 uniforms[i] = rng.random()
-            kernels.select(joint_q, ind_q, n_actions, coordinated, row_of[s], ind_rows, uniforms, mode,
+            kernels.select(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, uniforms, mode,
                            temperature, epsilon, actions, scratch)
             terminated = step(state, actions, env_rng, data, rewards)
             steps += 1
@@ -72,14 +75,14 @@ def run_episodes(reset, step, index, data, state_size, starts, n_episodes, max_s
                 # Terminal: nothing to bootstrap from (the next situation is not looked up:
                 # a captured configuration is not one of the model's states).
                 if learn:
-                    kernels.update(joint_q, ind_q, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
+                    kernels.update(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
                                    global_reward, False, 0, ind_rows, True, alpha, gamma, share_scheme, scratch)
                 break
             s_next = index(state, data)
             for i in range(n_agents):
                 next_ind_rows[i] = row_of[s_next]
             if learn:
-                kernels.update(joint_q, ind_q, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
+                kernels.update(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
                                global_reward, coordinated_of[s_next], row_of[s_next], next_ind_rows, False,
                                alpha, gamma, share_scheme, scratch)
             if steps >= max_steps:

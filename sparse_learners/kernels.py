@@ -10,7 +10,10 @@ Table layout, shared by all three learners:
   state, columns the joint actions in row-major order (``a_0`` slowest).
 - ``ind_q``: float64 ``(n_ind_rows, n_agents, max_actions)``, one row per uncoordinated
   state (or per observation, for observation-keyed independent learners); agent ``i``
-  uses ``ind_q[row_i, i, :n_actions[i]]``.
+  uses ``ind_q[row_i, i, :n_actions[i]]``. The kernels take it flattened to 2-D,
+  ``ind_flat = ind_q.reshape(n_ind_rows * n_agents, max_actions)`` (a view), so agent
+  ``i``'s values are ``ind_flat[row_i * n_agents + i]``; they index tables element by
+  element and create no array views (views cost reference counting in the hot loop).
 
 A *situation* is ``(coordinated, joint_row, ind_rows)``: whether joint values are used,
 the row in ``joint_q`` if so, else each agent's row in ``ind_q`` (int64 ``(n_agents,)``).
@@ -30,25 +33,26 @@ SHARE_SCHEMES = {"equal": SHARE_EQUAL, "reward": SHARE_REWARD, "q": SHARE_Q}
 
 
 @njit(cache=True)
-def _row_max(row, n):
-    best = row[0]
+def _row_max(table, r, n):
+    """``max(table[r, :n])``."""
+    best = table[r, 0]
     for a in range(1, n):
-        if row[a] > best:
-            best = row[a]
+        if table[r, a] > best:
+            best = table[r, a]
     return best
 
 
 @njit(cache=True)
-def _greedy(row, n, u):
-    """The ``int(u * k)``-th of the ``k`` maximal entries of ``row[:n]`` (uniform tie-breaking)."""
-    best = _row_max(row, n)
+def _greedy(table, r, n, u):
+    """The ``int(u * k)``-th of the ``k`` maximal entries of ``table[r, :n]`` (uniform tie-breaking)."""
+    best = _row_max(table, r, n)
     n_best = 0
     for a in range(n):
-        if row[a] == best:
+        if table[r, a] == best:
             n_best += 1
     pick = int(u * n_best)
     for a in range(n):
-        if row[a] == best:
+        if table[r, a] == best:
             if pick == 0:
                 return a
             pick -= 1
@@ -56,8 +60,8 @@ def _greedy(row, n, u):
 
 
 @njit(cache=True)
-def choose(row, n, u, mode, temperature, epsilon, scratch):
-    """One action in ``0 .. n - 1`` from values ``row[:n]`` with one uniform ``u``.
+def choose(table, r, n, u, mode, temperature, epsilon, scratch):
+    """One action in ``0 .. n - 1`` from values ``table[r, :n]`` with one uniform ``u``.
 
     Boltzmann (Eq. 7): ``P(a) = exp(Q_a / T) / sum_b exp(Q_b / T)``, computed as
     ``exp((Q_a - max Q) / T)`` and inverted at ``u`` times the total. Greedy: a maximal
@@ -66,10 +70,10 @@ def choose(row, n, u, mode, temperature, epsilon, scratch):
     ``scratch`` is a float64 buffer of length >= ``n``.
     """
     if mode == BOLTZMANN:
-        best = _row_max(row, n)
+        best = _row_max(table, r, n)
         total = 0.0
         for a in range(n):
-            weight = math.exp((row[a] - best) / temperature)
+            weight = math.exp((table[r, a] - best) / temperature)
             scratch[a] = weight
             total += weight
         threshold = u * total
@@ -82,8 +86,8 @@ def choose(row, n, u, mode, temperature, epsilon, scratch):
     if mode == EPSILON_GREEDY:
         if u < epsilon:
             return int(u / epsilon * n)
-        return _greedy(row, n, (u - epsilon) / (1.0 - epsilon))
-    return _greedy(row, n, u)
+        return _greedy(table, r, n, (u - epsilon) / (1.0 - epsilon))
+    return _greedy(table, r, n, u)
 
 
 @njit(cache=True)
@@ -96,7 +100,7 @@ def joint_index(actions, n_actions):
 
 
 @njit(cache=True)
-def select(joint_q, ind_q, n_actions, coordinated, joint_row, ind_rows, uniforms, mode, temperature, epsilon,
+def select(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, uniforms, mode, temperature, epsilon,
            actions_out, scratch):
     """Write each agent's action for a situation into ``actions_out`` (int64 ``(n_agents,)``).
 
@@ -106,44 +110,40 @@ def select(joint_q, ind_q, n_actions, coordinated, joint_row, ind_rows, uniforms
     """
     n_agents = len(n_actions)
     if coordinated:
-        a = choose(joint_q[joint_row], joint_q.shape[1], uniforms[0], mode, temperature, epsilon, scratch)
+        a = choose(joint_q, joint_row, joint_q.shape[1], uniforms[0], mode, temperature, epsilon, scratch)
         for i in range(n_agents - 1, -1, -1):
             actions_out[i] = a % n_actions[i]
             a //= n_actions[i]
     else:
         for i in range(n_agents):
-            row = ind_q[ind_rows[i], i]
-            actions_out[i] = choose(row, n_actions[i], uniforms[i], mode, temperature, epsilon, scratch)
+            actions_out[i] = choose(ind_flat, ind_rows[i] * n_agents + i, n_actions[i], uniforms[i], mode,
+                                    temperature, epsilon, scratch)
 
 
 @njit(cache=True)
-def shares(scheme, rewards, taken_values, out):
-    """Each agent's share of the joint value backed up by Eq. 6, written into ``out``.
+def shares(scheme, rewards, taken_values, out, offset, n):
+    """Each agent's share of the joint value backed up by Eq. 6, into ``out[offset : offset + n]``.
 
     ``equal``: ``1 / n``. ``reward``: ``|r_i| / sum_j |r_j|``. ``q``:
-    ``|Q_i(s, a_i)| / sum_j |Q_j(s, a_j)|``. Magnitudes keep every share in ``[0, 1]``
-    with a sum of 1 whatever the signs; when the denominator is 0 the shares are equal.
+    ``|Q_i(s, a_i)| / sum_j |Q_j(s, a_j)|`` (``taken_values``). Magnitudes keep every
+    share in ``[0, 1]`` with a sum of 1 whatever the signs; when the denominator is 0 the
+    shares are equal.
     """
-    n = len(out)
     total = 0.0
-    if scheme == SHARE_REWARD:
-        for i in range(n):
-            out[i] = abs(rewards[i])
-            total += out[i]
-    elif scheme == SHARE_Q:
-        for i in range(n):
-            out[i] = abs(taken_values[i])
-            total += out[i]
-    if total == 0.0:
-        for i in range(n):
-            out[i] = 1.0 / n
-    else:
-        for i in range(n):
-            out[i] = out[i] / total
+    for i in range(n):
+        if scheme == SHARE_REWARD:
+            out[offset + i] = abs(rewards[i])
+        elif scheme == SHARE_Q:
+            out[offset + i] = abs(taken_values[i])
+        else:
+            out[offset + i] = 0.0
+        total += out[offset + i]
+    for i in range(n):
+        out[offset + i] = 1.0 / n if total == 0.0 else out[offset + i] / total
 
 
 @njit(cache=True)
-def update(joint_q, ind_q, n_actions, coordinated, joint_row, ind_rows, actions, rewards, global_reward,
+def update(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, actions, rewards, global_reward,
            next_coordinated, next_joint_row, next_ind_rows, terminated, alpha, gamma, share_scheme, scratch):
     """One Q-learning update of the values held for ``(situation, actions)``; section 3's four cases.
 
@@ -164,11 +164,11 @@ def update(joint_q, ind_q, n_actions, coordinated, joint_row, ind_rows, actions,
         target = global_reward
         if not terminated:
             if next_coordinated:
-                target += gamma * _row_max(joint_q[next_joint_row], joint_q.shape[1])
+                target += gamma * _row_max(joint_q, next_joint_row, joint_q.shape[1])
             else:
                 future = 0.0
                 for i in range(n_agents):
-                    future += _row_max(ind_q[next_ind_rows[i], i], n_actions[i])
+                    future += _row_max(ind_flat, next_ind_rows[i] * n_agents + i, n_actions[i])
                 target += gamma * future
         a = joint_index(actions, n_actions)
         joint_q[joint_row, a] = (1.0 - alpha) * joint_q[joint_row, a] + alpha * target
@@ -178,16 +178,16 @@ def update(joint_q, ind_q, n_actions, coordinated, joint_row, ind_rows, actions,
     # [targets (n) | shares (n) | values of the actions taken (n)].
     if not terminated and next_coordinated:
         for i in range(n_agents):
-            scratch[2 * n_agents + i] = ind_q[ind_rows[i], i, actions[i]]
-        shares(share_scheme, rewards, scratch[2 * n_agents : 3 * n_agents], scratch[n_agents : 2 * n_agents])
-        joint_max = _row_max(joint_q[next_joint_row], joint_q.shape[1])
+            scratch[2 * n_agents + i] = ind_flat[ind_rows[i] * n_agents + i, actions[i]]
+        shares(share_scheme, rewards, scratch[2 * n_agents :], scratch, n_agents, n_agents)
+        joint_max = _row_max(joint_q, next_joint_row, joint_q.shape[1])
         for i in range(n_agents):
             scratch[i] = rewards[i] + gamma * scratch[n_agents + i] * joint_max
     else:
         for i in range(n_agents):
             scratch[i] = rewards[i]
             if not terminated:
-                scratch[i] += gamma * _row_max(ind_q[next_ind_rows[i], i], n_actions[i])
+                scratch[i] += gamma * _row_max(ind_flat, next_ind_rows[i] * n_agents + i, n_actions[i])
     for i in range(n_agents):
-        q = ind_q[ind_rows[i], i, actions[i]]
-        ind_q[ind_rows[i], i, actions[i]] = (1.0 - alpha) * q + alpha * scratch[i]
+        r = ind_rows[i] * n_agents + i
+        ind_flat[r, actions[i]] = (1.0 - alpha) * ind_flat[r, actions[i]] + alpha * scratch[i]

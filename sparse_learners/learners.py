@@ -17,6 +17,7 @@ in the compiled engine.
 
 import json
 import math
+import zipfile
 from numbers import Integral, Real
 
 import numpy as np
@@ -133,7 +134,12 @@ class TabularLearners:
 
     def _allocate(self, joint_rows, ind_rows):
         self._joint_q = np.full((joint_rows, self._n_joint_actions), self.initial_q)
-        self._ind_q = np.full((ind_rows, len(self.agents), int(self.n_actions.max())), self.initial_q)
+        self._set_ind_q(np.full((ind_rows, len(self.agents), int(self.n_actions.max())), self.initial_q))
+
+    def _set_ind_q(self, ind_q):
+        """Hold ``ind_q`` and the 2-D view of it that the kernels index (see :mod:`sparse_learners.kernels`)."""
+        self._ind_q = ind_q
+        self._ind_flat = ind_q.reshape(-1, ind_q.shape[2])
 
     def _grow(self):
         """Make room for the rows just added (growing tables double their capacity)."""
@@ -144,7 +150,7 @@ class TabularLearners:
         n_ind = max([self._n_ind_rows] + [len(rows) for rows in self._obs_rows])
         if n_ind > len(self._ind_q):
             shape = (max(n_ind, 2 * len(self._ind_q)) - len(self._ind_q),) + self._ind_q.shape[1:]
-            self._ind_q = np.concatenate([self._ind_q, np.full(shape, self.initial_q)])
+            self._set_ind_q(np.concatenate([self._ind_q, np.full(shape, self.initial_q)]))
 
     def _situation(self, observations, state, ind_rows):
         """``(coordinated, joint_row)`` of a situation, writing each agent's row into ``ind_rows``.
@@ -181,7 +187,7 @@ class TabularLearners:
         coordinated, row = self._situation(observations, state, ind_rows)
         actions = np.empty(len(self.agents), dtype=np.int64)
         mode = _EXPLORATION[self.exploration] if explore else kernels.GREEDY
-        kernels.select(self._joint_q, self._ind_q, self.n_actions, coordinated, row, ind_rows,
+        kernels.select(self._joint_q, self._ind_flat, self.n_actions, coordinated, row, ind_rows,
                        self._rng.random(len(self.agents)), mode, self.temperature, self.epsilon, actions,
                        self._scratch)
         return self._action_dict(actions)
@@ -215,8 +221,13 @@ class TabularLearners:
         rows = np.empty(len(self.agents), dtype=np.int64)
         next_rows = np.empty(len(self.agents), dtype=np.int64)
         coordinated, row = self._situation(observations, state, rows)
-        next_coordinated, next_row = self._situation(next_observations, next_state, next_rows)
-        kernels.update(self._joint_q, self._ind_q, self.n_actions, coordinated, row, rows, action_array,
+        if terminated:
+            # No bootstrap, and no lookup (as in the loops): a terminal configuration need not be a state.
+            next_coordinated, next_row = False, 0
+            next_rows[:] = rows
+        else:
+            next_coordinated, next_row = self._situation(next_observations, next_state, next_rows)
+        kernels.update(self._joint_q, self._ind_flat, self.n_actions, coordinated, row, rows, action_array,
                        reward_array, float(global_reward), next_coordinated, next_row, next_rows, bool(terminated),
                        self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], self._scratch)
 
@@ -323,7 +334,7 @@ class TabularLearners:
         if starts is None:
             starts = np.empty((0, model.state_size), dtype=np.int64)
         engine.run_episodes(model.reset, model.step, model.index, model.data, model.state_size, starts, n_episodes,
-                            max_steps, env_rng, rng, self._joint_q, self._ind_q, self.n_actions,
+                            max_steps, env_rng, rng, self._joint_q, self._ind_flat, self.n_actions,
                             self._index_coordinated, self._index_row, mode, self.temperature, self.epsilon, learn,
                             self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], stats["steps"],
                             stats["returns"], stats["terminated"])
@@ -341,7 +352,7 @@ class TabularLearners:
         steps, episode_return, terminated = 0, 0.0, False
         while True:
             rng.random(out=uniforms)
-            kernels.select(self._joint_q, self._ind_q, self.n_actions, coordinated, row, rows, uniforms, mode,
+            kernels.select(self._joint_q, self._ind_flat, self.n_actions, coordinated, row, rows, uniforms, mode,
                            self.temperature, self.epsilon, actions, self._scratch)
             observations, rewards, terminations, truncations, infos = env.step(self._action_dict(actions))
             steps += 1
@@ -360,7 +371,7 @@ class TabularLearners:
                     next_rows[:] = rows
                 else:
                     next_coordinated, next_row = self._situation(observations, env.state(), next_rows)
-                kernels.update(self._joint_q, self._ind_q, self.n_actions, coordinated, row, rows, actions,
+                kernels.update(self._joint_q, self._ind_flat, self.n_actions, coordinated, row, rows, actions,
                                reward_array, global_reward, next_coordinated, next_row, next_rows, terminated,
                                self.alpha, self.gamma, share_scheme, self._scratch)
             if ended or capped:
@@ -424,6 +435,7 @@ class TabularLearners:
             "observation_rows": [[[list(k), r] for k, r in rows.items()] for rows in self._obs_rows],
             "rng_state": self._rng.bit_generator.state,
             "env_seed": self._env_seed,
+            "engine_env_rng_state": None if self._engine_env_rng is None else self._engine_env_rng.bit_generator.state,
         }
         arrays = {
             "meta": np.array(json.dumps(meta)),
@@ -442,10 +454,13 @@ class TabularLearners:
         foreign or mismatched file. ``coordinated`` is needed only to keep growing
         tables (states unseen at save time); without it such a state raises."""
         try:
-            with np.load(path, allow_pickle=False) as archive:
+            archive = np.load(path, allow_pickle=False)
+            if not isinstance(archive, np.lib.npyio.NpzFile):
+                raise ValueError("not an .npz archive")
+            with archive:
                 meta = json.loads(str(archive["meta"]))
                 arrays = {name: archive[name] for name in archive.files if name != "meta"}
-        except (OSError, ValueError, KeyError, json.JSONDecodeError) as error:
+        except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError, zipfile.BadZipFile) as error:
             raise ValueError(f"{path}: not a readable learner archive ({error})") from error
         if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
             version = meta.get("format_version") if isinstance(meta, dict) else None
@@ -463,7 +478,11 @@ class TabularLearners:
         h = meta["hyperparameters"]
         self.alpha, self.gamma, self.temperature = h["alpha"], h["gamma"], h["temperature"]
         self.initial_q, self.exploration, self.epsilon, self.shares = h["initial_q"], h["exploration"], h["epsilon"], h["shares"]
-        self.coordinated = coordinated if coordinated is not None else _unknown_state
+        if coordinated is None:
+            # IL and MDP learners' predicates are fixed by their class; only a sparse learner's is unknown.
+            coordinated = _never if isinstance(self, IndependentLearners) else (
+                _always if isinstance(self, MDPLearners) else _unknown_state)
+        self.coordinated = coordinated
         self.agents = list(meta["agents"])
         self.n_actions = np.array(meta["n_actions"], dtype=np.int64)
         self._action_starts = list(meta["action_starts"])
@@ -475,12 +494,15 @@ class TabularLearners:
         self._rng.bit_generator.state = meta["rng_state"]
         self._env_seed = int(meta["env_seed"])
         self._engine_env_rng = None
+        if meta.get("engine_env_rng_state") is not None:
+            self._engine_env_rng = np.random.default_rng()
+            self._engine_env_rng.bit_generator.state = meta["engine_env_rng_state"]
         self._rows = {tuple(k): (bool(c), int(r)) for k, (c, r) in zip(meta["state_keys"], meta["state_situations"])}
         self._obs_rows = [{tuple(k): int(r) for k, r in rows} for rows in meta["observation_rows"]]
         self._n_joint_rows = sum(1 for c, _ in self._rows.values() if c)
         self._n_ind_rows = len(self._rows) - self._n_joint_rows
         self._joint_q = np.array(arrays["joint_q"], dtype=np.float64)
-        self._ind_q = np.array(arrays["ind_q"], dtype=np.float64)
+        self._set_ind_q(np.array(arrays["ind_q"], dtype=np.float64))
         n_ind = max([self._n_ind_rows] + [len(r) for r in self._obs_rows])
         if self._joint_q.shape != (self._n_joint_rows, self._n_joint_actions) or self._ind_q.shape != (
             n_ind, len(self.agents), int(self.n_actions.max())
@@ -515,6 +537,26 @@ class MDPLearners(TabularLearners):
 
     def __init__(self, env, **kwargs):
         super().__init__(env, coordinated=_always, **kwargs)
+
+    @classmethod
+    def from_joint_actions(cls, env, joint_actions, **kwargs):
+        """A fixed policy as MDP learners, to evaluate it exactly as learned policies are.
+
+        ``joint_actions``: int ``(n_states, n_agents)``, row ``s`` the actions (action
+        indices, ``0 .. n_i - 1``) in the state of index ``s`` (needs the exact state
+        protocol). The chosen joint action gets value 1, every other 0, so the greedy
+        policy is ``joint_actions`` itself.
+        """
+        learner = cls(env, **kwargs)
+        joint_actions = np.asarray(joint_actions)
+        if not learner._exact or joint_actions.shape != (len(learner._index_row), len(learner.agents)):
+            raise ValueError("joint_actions must have shape (n_states, n_agents) of an env with the exact state protocol")
+        if (joint_actions < 0).any() or (joint_actions >= learner.n_actions).any():
+            raise ValueError("joint_actions holds an action outside an agent's action space")
+        flat = np.ravel_multi_index(tuple(joint_actions.T), tuple(learner.n_actions))
+        learner._joint_q[:] = 0.0
+        learner._joint_q[learner._index_row, flat] = 1.0
+        return learner
 
 
 class SparseTabularLearners(TabularLearners):

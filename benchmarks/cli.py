@@ -1,0 +1,143 @@
+"""``pursuit-bench``: reproduce Kok & Vlassis' Figure 3 and Table 1.
+
+    pursuit-bench reproduce [--episodes 200000] [--runs 10] [--eval-every 500] [--starts 100]
+                            [--repeats 5] [--methods IL,MDP,sparse,manual] [--seed 0]
+                            [--out results] [--workers N] [--backend local|ray] [--ray-address A]
+    pursuit-bench sensitivity [same options] [--initial-q 0,-10,10]
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from benchmarks import protocol as protocol_module
+from benchmarks.runner import BenchError, check_ray, run_all
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise BenchError(message)
+
+
+def _positive(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _methods(text):
+    methods = tuple(m.strip() for m in text.split(",") if m.strip())
+    unknown = [m for m in methods if m not in protocol_module.METHODS]
+    if unknown or not methods:
+        raise argparse.ArgumentTypeError(
+            f"unknown method(s) {', '.join(unknown) or repr(text)}; choose among {','.join(protocol_module.METHODS)}"
+        )
+    return methods
+
+
+def _floats(text):
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _parser():
+    parser = _Parser(prog="pursuit-bench", description="Reproduce Kok & Vlassis' pursuit experiments.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    defaults = protocol_module.Protocol()
+    for name, help_text in (
+        ("reproduce", "the paper's protocol: learning curves (Figure 3) and final capture times (Table 1)"),
+        ("sensitivity", "the protocol across the choices the paper leaves open"),
+    ):
+        command = commands.add_parser(name, help=help_text)
+        command.add_argument("--episodes", type=_positive, default=defaults.episodes)
+        command.add_argument("--runs", type=_positive, default=defaults.runs)
+        command.add_argument("--eval-every", type=_positive, default=defaults.eval_every)
+        command.add_argument("--starts", type=_positive, default=defaults.starts)
+        command.add_argument("--repeats", type=_positive, default=defaults.repeats)
+        command.add_argument("--eval-cap", type=_positive, default=defaults.eval_cap,
+                             help="step cap of an evaluation episode")
+        command.add_argument("--methods", type=_methods, default=defaults.methods)
+        command.add_argument("--seed", type=int, default=defaults.seed)
+        command.add_argument("--out", type=Path, default=Path("results" if name == "reproduce" else "results/sensitivity"))
+        command.add_argument("--workers", type=_positive, default=None, help="local worker threads (default: all cores)")
+        command.add_argument("--backend", choices=("local", "ray"), default="local")
+        command.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
+        command.add_argument("--quiet", action="store_true", help="no progress bar")
+        if name == "sensitivity":
+            command.add_argument("--initial-q", type=_floats, default=(0.0, -10.0, 10.0),
+                                 help="initial Q-values to compare (comma-separated)")
+    return parser
+
+
+def _protocol(args, **overrides):
+    protocol = protocol_module.Protocol(
+        episodes=args.episodes, runs=args.runs, eval_every=args.eval_every, starts=args.starts,
+        repeats=args.repeats, methods=args.methods, seed=args.seed, eval_cap=args.eval_cap, **overrides,
+    )
+    try:
+        protocol.validate()
+    except ValueError as error:
+        raise BenchError(str(error)) from None
+    return protocol
+
+
+def reproduce(args, protocol=None, out=None):
+    """Run (or resume) one protocol into ``out``; write the reports; return the summary."""
+    from benchmarks.report import write_reports
+
+    protocol = protocol or _protocol(args)
+    out = Path(out or args.out)
+    began = time.perf_counter()
+    results = run_all(protocol, out, workers=args.workers, backend=args.backend, ray_address=args.ray_address,
+                      quiet=args.quiet)
+    summary = write_reports(out, protocol, results, time.perf_counter() - began)
+    if not args.quiet:
+        print((out / "table.md").read_text(), end="")
+        print(f"wall time {summary['wall_time_s']:.1f} s; results in {out}/")
+    return summary
+
+
+def sensitivity(args):
+    """The protocol once per initial Q-value, each in ``out/initial_q=<v>``; a comparison table."""
+    from benchmarks.report import LABELS
+    from benchmarks.runner import write_atomic
+
+    protocols = [_protocol(args, initial_q=q) for q in args.initial_q]
+    rows = ["| initial Q | " + " | ".join(LABELS[m] for m in args.methods) + " |",
+            "|---|" + "---|" * len(args.methods)]
+    for protocol in protocols:
+        summary = reproduce(args, protocol, args.out / f"initial_q={protocol.initial_q:g}")
+        cells = [f"{summary['methods'][m]['final_capture_time']:.2f}" for m in args.methods]
+        rows.append(f"| {protocol.initial_q:g} | " + " | ".join(cells) + " |")
+    table = "\n".join(rows) + "\n"
+    write_atomic(args.out / "sensitivity.md", table.encode())
+    print(table, end="")
+
+
+def main(argv=None):
+    try:
+        args = _parser().parse_args(argv)
+        if args.backend == "ray":
+            check_ray(args.ray_address)
+        if args.command == "reproduce":
+            reproduce(args)
+        else:
+            sensitivity(args)
+    except BenchError as error:
+        print(f"pursuit-bench: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pursuit-bench: interrupted; finished runs are kept, rerun to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""The paper's experimental protocol (Kok & Vlassis, section 4), one run at a time.
+
+A *run* trains one method from scratch and evaluates its greedy policy at episode 0 and
+after every ``eval_every`` training episodes: ``repeats`` episodes from each of the
+``starts`` fixed start configurations. The starts are drawn once from the seed and shared
+by every run and method. Each run has its own seeds, derived from ``(seed, method, run)``
+only, so a run's result does not depend on which worker runs it or in which order.
+"""
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from pursuit_env import PredatorPreyEnv, close_to_coordinate, rules
+from pursuit_env.policies import manual_policy_table
+from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners
+
+METHODS = ("IL", "MDP", "sparse", "manual")
+# Stable per-method seed keys: a run's seeds do not change when --methods changes.
+_METHOD_KEYS = {"IL": 1, "MDP": 2, "sparse": 3, "manual": 4}
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Everything that determines the results; stored in ``summary.json`` and checked on resume."""
+
+    episodes: int = 200_000
+    """Training episodes per run."""
+    runs: int = 10
+    """Independent runs per method."""
+    eval_every: int = 500
+    """Training episodes between evaluations."""
+    starts: int = 100
+    """Fixed random start configurations, shared by all runs and methods."""
+    repeats: int = 5
+    """Greedy episodes from each start per evaluation."""
+    methods: tuple = METHODS
+    """Methods to run, among IL, MDP, sparse, manual."""
+    seed: int = 0
+    """Root seed of the starts and of every run."""
+    eval_cap: int = 1_000
+    """Step cap of an evaluation episode (a greedy policy may never capture)."""
+    initial_q: float = 0.0
+    """Initial value of every table entry (the paper does not say; 0 here)."""
+    coordination_distance: int = 2
+    """Distance of the sparse learners' coordination predicate (the paper's 2)."""
+
+    def validate(self):
+        for name in ("episodes", "runs", "eval_every", "starts", "repeats", "eval_cap"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be a positive integer, got {value!r}")
+        if self.episodes % self.eval_every:
+            raise ValueError(f"--eval-every {self.eval_every} does not divide --episodes {self.episodes}")
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown or not self.methods:
+            raise ValueError(f"unknown method(s) {unknown or self.methods!r}; choose among {', '.join(METHODS)}")
+        if len(set(self.methods)) != len(self.methods):
+            raise ValueError(f"--methods lists a method twice: {','.join(self.methods)}")
+
+    @property
+    def eval_episodes(self):
+        """Training episode counts at which the policy is evaluated: 0, eval_every, ..., episodes."""
+        return np.arange(0, self.episodes + 1, self.eval_every)
+
+    def as_dict(self):
+        return {**dataclasses.asdict(self), "methods": list(self.methods)}
+
+
+def start_positions(protocol):
+    """The fixed start configurations: a list of ``reset(options=...)`` dicts."""
+    rng = np.random.default_rng(np.random.SeedSequence(protocol.seed, spawn_key=(0,)))
+    g = PredatorPreyEnv().grid_size
+    starts = []
+    for _ in range(protocol.starts):
+        cells = rules.random_start(rng, g * g)
+        names = ("prey", "predator_0", "predator_1")
+        starts.append({"positions": {name: (cell % g, cell // g) for name, cell in zip(names, cells)}})
+    return starts
+
+
+def make_learner(method, env, protocol, seed):
+    """The method's learner (the manual policy as fixed joint actions) with the paper's hyperparameters."""
+    common = dict(seed=seed, initial_q=protocol.initial_q)
+    if method == "IL":
+        return IndependentLearners(env, **common)
+    if method == "MDP":
+        return MDPLearners(env, **common)
+    if method == "sparse":
+        d = protocol.coordination_distance
+        return SparseTabularLearners(env, coordinated=lambda s: close_to_coordinate(s, distance=d), **common)
+    return MDPLearners.from_joint_actions(env, manual_policy_table(env), **common)
+
+
+def run(protocol, method, run_index):
+    """Train and evaluate one run; returns its learning curve.
+
+    Returns ``{"method", "run", "episode": int64 (n_evals,), "capture_time": float64
+    (n_evals,) mean evaluation episode length in steps (capped episodes count as
+    eval_cap), "capped": int64 (n_evals,) capped episodes, "n_values", "wall_time_s"}``.
+    The manual policy does not learn: it is evaluated once, at episode 0.
+    """
+    began = time.perf_counter()
+    seeds = np.random.SeedSequence(protocol.seed, spawn_key=(_METHOD_KEYS[method], run_index))
+    learner_seed, eval_seed = (int(s.generate_state(1)[0]) for s in seeds.spawn(2))
+    env = PredatorPreyEnv()
+    learner = make_learner(method, env, protocol, learner_seed)
+    starts = start_positions(protocol)
+    points = protocol.eval_episodes if method != "manual" else protocol.eval_episodes[:1]
+    capture_time = np.zeros(len(points))
+    capped = np.zeros(len(points), dtype=np.int64)
+    for k, episode in enumerate(points):
+        if episode > 0:
+            learner.learn(env, protocol.eval_every)
+        result = learner.evaluate(env, starts=starts, repeats=protocol.repeats, max_steps=protocol.eval_cap,
+                                  seed=[eval_seed, k])
+        capture_time[k] = result["mean_steps"]
+        capped[k] = int((~result["terminated"]).sum())
+    return {
+        "method": method,
+        "run": run_index,
+        "episode": np.asarray(points, dtype=np.int64),
+        "capture_time": capture_time,
+        "capped": capped,
+        "n_values": int(learner.n_values),
+        "wall_time_s": time.perf_counter() - began,
+    }

@@ -1,0 +1,169 @@
+"""Running the protocol's runs on workers, keeping every finished run, and resuming.
+
+Layout of ``--out``: ``protocol.json`` (the arguments the results belong to),
+``runs/<method>-<run>.npz`` (one finished run each, written atomically), then the report
+files of :mod:`benchmarks.report`. A rerun with the same ``--out`` and arguments skips
+the finished runs; different arguments are refused rather than mixed.
+"""
+
+import json
+import os
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks import protocol as protocol_module
+
+
+class BenchError(Exception):
+    """A user error: reported as one line, exit status 2, nothing written half."""
+
+
+def prepare_out(out, protocol):
+    """Create ``out`` (or check it holds the same protocol) and return its ``runs`` directory."""
+    out = Path(out)
+    try:
+        (out / "runs").mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
+        probe.close()
+    except OSError as error:
+        raise BenchError(f"--out {out}: not writable ({error.strerror or error})") from None
+    stored = out / "protocol.json"
+    wanted = protocol.as_dict()
+    if stored.exists():
+        try:
+            existing = json.loads(stored.read_text())
+        except (OSError, json.JSONDecodeError):
+            existing = None
+        if existing != wanted:
+            differing = sorted(k for k in wanted if not isinstance(existing, dict) or existing.get(k) != wanted[k])
+            raise BenchError(
+                f"--out {out} holds results of different arguments ({', '.join(differing) or 'unreadable protocol.json'});"
+                " use another --out or delete it"
+            )
+    else:
+        write_atomic(stored, json.dumps(wanted, indent=2).encode())
+    return out / "runs"
+
+
+def write_atomic(path, data):
+    """Write ``data`` (bytes) to ``path`` so that it is either absent or complete."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def _run_path(runs_dir, method, run):
+    return Path(runs_dir) / f"{method}-{run}.npz"
+
+
+def save_run(runs_dir, result):
+    import io
+
+    buffer = io.BytesIO()
+    np.savez(buffer, **{k: np.asarray(v) for k, v in result.items()})
+    write_atomic(_run_path(runs_dir, result["method"], result["run"]), buffer.getvalue())
+
+
+def load_run(runs_dir, method, run):
+    """A finished run, or ``None`` if it is absent (or unreadable, then it is rerun)."""
+    path = _run_path(runs_dir, method, run)
+    if not path.exists():
+        return None
+    try:
+        with np.load(path) as archive:
+            result = {k: archive[k] for k in archive.files}
+    except (OSError, ValueError, EOFError):
+        return None
+    result["method"], result["run"] = str(result["method"]), int(result["run"])
+    result["n_values"], result["wall_time_s"] = int(result["n_values"]), float(result["wall_time_s"])
+    return result
+
+
+def run_all(protocol, out, *, workers=None, backend="local", ray_address=None, quiet=False):
+    """Every (method, run) of the protocol, finished ones loaded from ``out``; returns the results."""
+    runs_dir = prepare_out(out, protocol)
+    tasks = [(m, r) for m in protocol.methods for r in range(protocol.runs)]
+    results = {task: load_run(runs_dir, *task) for task in tasks}
+    todo = [task for task in tasks if results[task] is None]
+    progress = _progress(len(tasks), len(tasks) - len(todo), quiet)
+    try:
+        for result in _execute(protocol, todo, workers, backend, ray_address):
+            save_run(runs_dir, result)
+            results[(result["method"], result["run"])] = result
+            progress.update(1)
+    finally:
+        progress.close()
+    return [results[task] for task in tasks]
+
+
+def _execute(protocol, todo, workers, backend, ray_address):
+    """Yield finished runs as they complete."""
+    if not todo:
+        return
+    if backend == "ray":
+        yield from _execute_ray(protocol, todo, ray_address)
+        return
+    workers = workers or os.cpu_count() or 1
+    # Threads, not processes: the compiled engine releases the GIL, and one process
+    # compiles it once instead of once per worker.
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(protocol_module.run, protocol, m, r) for m, r in todo]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+
+
+def check_ray(ray_address):
+    """Import Ray and connect, or raise :class:`BenchError` naming the problem."""
+    try:
+        import ray
+    except ImportError:
+        raise BenchError('--backend ray needs Ray: pip install "sparse-pursuit[ray]"') from None
+    if not ray.is_initialized():
+        try:
+            ray.init(address=ray_address, include_dashboard=False, log_to_driver=False,
+                     runtime_env={"env_vars": {"PYTHONWARNINGS": "ignore"}})
+        except Exception as error:  # ray raises ConnectionError, RuntimeError, ValueError...
+            raise BenchError(f"--ray-address {ray_address}: cannot connect to Ray ({type(error).__name__}: {error})") from None
+    return ray
+
+
+def _execute_ray(protocol, todo, ray_address):
+    ray = check_ray(ray_address)
+    remote_run = ray.remote(protocol_module.run)
+    pending = [remote_run.remote(protocol, m, r) for m, r in todo]
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(done[0])
+
+
+def _progress(total, done, quiet):
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        quiet = True
+    if quiet:
+        return _NoProgress()
+    return tqdm(total=total, initial=done, desc="runs", unit="run", file=sys.stderr)
+
+
+class _NoProgress:
+    def update(self, n):
+        pass
+
+    def close(self):
+        pass
