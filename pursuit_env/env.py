@@ -36,12 +36,12 @@ Uniformly random valid configuration, or ``reset(options={"positions": {"prey": 
 "predator_0": (x, y), "predator_1": (x, y)}})``. Unknown option keys are ignored.
 
 ### Episode end
-Terminated on capture; truncated after ``max_cycles`` steps (default 10,000).
+Terminated on capture; truncated after ``max_cycles`` steps (default 100,000).
 
 ### Arguments
 ``grid_size=10, n_predators=2, capture_reward=37.5, collision_reward=-50.0,
 failed_capture_reward=-5.0, step_reward=-1.0, prey_stay_probability=0.2,
-max_cycles=10_000, render_mode=None``.
+max_cycles=100_000, render_mode=None``.
 
 ### References
 J. R. Kok and N. Vlassis, "Sparse Tabular Multiagent Q-learning", 2004.
@@ -84,7 +84,7 @@ class PredatorPreyEnv(ParallelEnv):
         failed_capture_reward=-5.0,
         step_reward=-1.0,
         prey_stay_probability=0.2,
-        max_cycles=10_000,
+        max_cycles=100_000,
         render_mode=None,
     ):
         if isinstance(grid_size, bool) or not isinstance(grid_size, Integral) or grid_size < 3:
@@ -142,6 +142,8 @@ class PredatorPreyEnv(ParallelEnv):
         }
         self.action_spaces = {agent: spaces.Discrete(rules.N_ACTIONS) for agent in self.possible_agents}
 
+        if render_mode == "human":
+            _render.require_pygame()  # fail here, not at the first reset
         self.np_random, self.np_random_seed = seeding.np_random()
         self._cells = None  # (prey, predator_0, predator_1) cells once reset
         self._cycles = 0

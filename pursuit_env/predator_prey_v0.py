@@ -5,7 +5,8 @@ conversion, and ``env(**kwargs)`` the AEC env with PettingZoo's standard wrapper
 The game is documented in :mod:`pursuit_env.env` and ``docs/rules.md``.
 """
 
-from pettingzoo.utils import parallel_to_aec, wrappers
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 from pursuit_env.env import PredatorPreyEnv
 
@@ -17,12 +18,14 @@ def parallel_env(**kwargs):
 
 def raw_env(**kwargs):
     """The game as an unwrapped AEC env (PettingZoo's parallel-to-AEC conversion)."""
-    return parallel_to_aec(parallel_env(**kwargs))
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+
+def wrap_aec(aec):
+    """PettingZoo's standard wrappers, as its own envs use them: bounds-checked actions, enforced order."""
+    return wrappers.OrderEnforcingWrapper(wrappers.AssertOutOfBoundsWrapper(aec))
 
 
 def env(**kwargs):
-    """The AEC env wrapped as PettingZoo wraps its own: order enforcing, bounds-checked actions."""
-    aec = raw_env(**kwargs)
-    aec = wrappers.AssertOutOfBoundsWrapper(aec)
-    aec = wrappers.OrderEnforcingWrapper(aec)
-    return aec
+    """The AEC env, wrapped as PettingZoo wraps its own (:func:`wrap_aec`)."""
+    return wrap_aec(raw_env(**kwargs))

@@ -34,16 +34,22 @@ def rgb_array(cells, grid_size):
     return image
 
 
+def require_pygame():
+    """The pygame module, imported on first use (the optional ``human`` extra)."""
+    try:
+        import pygame
+    except ImportError as error:
+        raise DependencyNotInstalled(
+            'render_mode="human" needs pygame: pip install "sparse-pursuit[human]" (or pip install pygame-ce)'
+        ) from error
+    return pygame
+
+
 class HumanWindow:
-    """A pygame window showing :func:`rgb_array` frames (pygame is the optional ``human`` extra)."""
+    """A pygame window showing :func:`rgb_array` frames."""
 
     def __init__(self, grid_size, fps):
-        try:
-            import pygame
-        except ImportError as error:
-            raise DependencyNotInstalled(
-                'render_mode="human" needs pygame: pip install "pursuit-env[human]" (or pip install pygame)'
-            ) from error
+        pygame = require_pygame()
         self._pygame = pygame
         pygame.init()
         size = grid_size * CELL_PIXELS

@@ -1,0 +1,326 @@
+"""Bad input raises a clear exception naming the problem, and changes nothing.
+
+"Nothing" is the snapshot below: positions, live agents, cycle count, the generator's
+state and seed. Accepted-input counterparts are checked too, so that the validation
+is not simply rejecting everything.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from pursuit_env import PredatorPreyEnv, PredatorPreyJointEnv
+
+P0, P1 = "predator_0", "predator_1"
+POSITIONS = {"prey": (5, 5), P0: (4, 5), P1: (5, 4)}
+
+
+def snapshot(env):
+    return (
+        env.positions if env._cells is not None else None,
+        list(env.agents),
+        env._cycles,
+        env.np_random.bit_generator.state,
+        env.np_random_seed,
+    )
+
+
+@pytest.fixture
+def env():
+    env = PredatorPreyEnv()
+    env.reset(seed=3)
+    for _ in range(3):  # mid-episode, with a non-trivial cycle count
+        env.step({P0: 0, P1: 0})
+    return env
+
+
+def assert_rejected(env, call, exception, match):
+    before = snapshot(env)
+    with pytest.raises(exception, match=match):
+        call()
+    assert snapshot(env) == before
+
+
+# -- step -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bad", [5, -1, 100, np.int64(5), np.int8(-1), np.array(7)])
+@pytest.mark.parametrize("agent", [P0, P1])
+def test_action_out_of_range(env, agent, bad):
+    actions = {P0: 0, P1: 0, agent: bad}
+    assert_rejected(env, lambda: env.step(actions), ValueError, rf"action for {agent} must be in \[0, 5\)")
+
+
+@pytest.mark.parametrize("bad", [1.0, 0.0, np.float64(2.0), "1", True, False, np.bool_(True), None, [1], np.array([1])])
+@pytest.mark.parametrize("agent", [P0, P1])
+def test_action_of_wrong_type(env, agent, bad):
+    actions = {P0: 0, P1: 0, agent: bad}
+    assert_rejected(env, lambda: env.step(actions), TypeError, rf"action for {agent} must be an integer")
+
+
+@pytest.mark.parametrize("good", [4, np.int64(3), np.int32(2), np.uint8(1), np.array(4)])
+def test_integer_like_actions_are_accepted(env, good):
+    before = env._cycles
+    env.step({P0: good, P1: 0})
+    assert env._cycles == before + 1
+
+
+@pytest.mark.parametrize("actions", [{P0: 0}, {P1: 0}, {}])
+def test_missing_agent(env, actions):
+    assert_rejected(env, lambda: env.step(actions), ValueError, r"missing \[")
+    if actions:
+        missing = P1 if P0 in actions else P0
+        with pytest.raises(ValueError, match=rf"missing \['{missing}'\]"):
+            env.step(actions)
+
+
+@pytest.mark.parametrize(
+    "actions, unknown",
+    [
+        ({P0: 0, P1: 0, "predator_2": 0}, "predator_2"),
+        ({P0: 0, "prey": 0}, "prey"),
+        ({P0: 0, P1: 0, 0: 1}, "0"),
+    ],
+)
+def test_unknown_agent(env, actions, unknown):
+    assert_rejected(env, lambda: env.step(actions), ValueError, rf"not live or unknown \['{unknown}'\]")
+
+
+@pytest.mark.parametrize("actions", [[0, 0], (0, 0), np.array([0, 0]), None, 0, "predator_0"])
+def test_actions_not_a_dict(env, actions):
+    assert_rejected(env, lambda: env.step(actions), TypeError, "actions must be a dict")
+
+
+def test_step_before_reset():
+    env = PredatorPreyEnv()
+    assert_rejected(env, lambda: env.step({P0: 0, P1: 0}), RuntimeError, r"call reset\(\) first")
+
+
+@pytest.mark.parametrize("what", ["state", "positions", "render"])
+def test_undefined_before_reset(what):
+    env = PredatorPreyEnv(render_mode="ansi")
+    call = {"state": env.state, "positions": lambda: env.positions, "render": env.render}[what]
+    with pytest.raises(RuntimeError, match=rf"{what} is undefined before the first reset"):
+        call()
+
+
+def test_step_after_capture():
+    env = PredatorPreyEnv()
+    env.reset(seed=0, options={"positions": POSITIONS})
+    _, _, terms, _, _ = env.step({P0: 4, P1: 0})
+    assert terms[P0]
+    for actions in ({P0: 0, P1: 0}, {}):
+        assert_rejected(env, lambda: env.step(actions), RuntimeError, "no live agents")
+    # The final configuration is still readable.
+    assert env.positions["prey"] == (5, 5)
+
+
+def test_step_after_truncation():
+    env = PredatorPreyEnv(max_cycles=2, prey_stay_probability=1.0)
+    env.reset(seed=0, options={"positions": {"prey": (5, 5), P0: (0, 0), P1: (0, 2)}})
+    env.step({P0: 0, P1: 0})
+    _, _, _, truncs, _ = env.step({P0: 0, P1: 0})
+    assert truncs[P0]
+    assert_rejected(env, lambda: env.step({P0: 0, P1: 0}), RuntimeError, "no live agents")
+    assert env._cycles == 2
+
+
+# -- reset options ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"prey": (10, 0)}, r"position of prey must have integer coordinates in \[0, 10\)"),
+        ({P0: (0, -1)}, rf"position of {P0} must have integer coordinates in \[0, 10\)"),
+        ({P1: (3, 10)}, rf"position of {P1} must have integer coordinates"),
+        ({P0: (1.5, 2)}, rf"position of {P0} must have integer coordinates"),
+        ({P0: (1.0, 2)}, rf"position of {P0} must have integer coordinates"),
+        ({P0: ("1", 2)}, rf"position of {P0} must have integer coordinates"),
+        ({P0: (True, 2)}, rf"position of {P0} must have integer coordinates"),
+        ({P0: (None, 2)}, rf"position of {P0} must have integer coordinates"),
+        ({P0: (1, 2, 3)}, rf"position of {P0} must be an \(x, y\) pair"),
+        ({P0: 12}, rf"position of {P0} must be an \(x, y\) pair"),
+        ({P0: None}, rf"position of {P0} must be an \(x, y\) pair"),
+        ({P0: (5, 5)}, "positions overlap"),
+        ({P1: (4, 5)}, "positions overlap"),
+    ],
+)
+def test_reset_with_bad_position(env, change, match):
+    positions = {**POSITIONS, **change}
+    assert_rejected(env, lambda: env.reset(seed=99, options={"positions": positions}), ValueError, match)
+
+
+@pytest.mark.parametrize(
+    "positions",
+    [
+        {"prey": (5, 5), P0: (4, 5)},
+        {**POSITIONS, "predator_2": (0, 0)},
+        {"prey": (5, 5), P0: (4, 5), "predator_2": (0, 0)},
+        {},
+        [(5, 5), (4, 5), (5, 4)],
+        None,
+    ],
+)
+def test_reset_with_missing_or_extra_keys(env, positions):
+    match = r"options\[\"positions\"\] must map exactly \['prey', 'predator_0', 'predator_1'\]"
+    assert_rejected(env, lambda: env.reset(seed=99, options={"positions": positions}), ValueError, match)
+
+
+def test_rejected_first_reset_leaves_the_env_unreset():
+    env = PredatorPreyEnv()
+    bad = {**POSITIONS, P1: (5, 5)}
+    assert_rejected(env, lambda: env.reset(seed=1, options={"positions": bad}), ValueError, "overlap")
+    assert env._cells is None and env.agents == []
+
+
+def test_rejected_reset_after_episode_end_keeps_it_ended():
+    env = PredatorPreyEnv()
+    env.reset(seed=0, options={"positions": POSITIONS})
+    env.step({P0: 4, P1: 0})
+    assert_rejected(env, lambda: env.reset(seed=5, options={"positions": {}}), ValueError, "must map exactly")
+    assert env.agents == []
+
+
+def test_good_positions_variants_are_accepted():
+    env = PredatorPreyEnv()
+    env.reset(options={"positions": {"prey": [9, 9], P0: (np.int64(0), np.int8(0)), P1: np.array([3, 4])}})
+    assert env.positions == {"prey": (9, 9), P0: (0, 0), P1: (3, 4)}
+    env.reset(options={"unknown_key": 1})  # documented: unknown option keys are ignored
+    assert env.agents == [P0, P1]
+
+
+# -- constructor --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"grid_size": 2}, r"grid_size must be an integer >= 3, got 2"),
+        ({"grid_size": 0}, "grid_size must be an integer >= 3"),
+        ({"grid_size": -5}, "grid_size must be an integer >= 3"),
+        ({"grid_size": 10.0}, "grid_size must be an integer >= 3, got 10.0"),
+        ({"grid_size": "10"}, "grid_size must be an integer >= 3"),
+        ({"grid_size": True}, "grid_size must be an integer >= 3"),
+        ({"grid_size": None}, "grid_size must be an integer >= 3"),
+        ({"n_predators": 1}, "n_predators: predator_prey_v0 supports exactly 2 predators, got 1"),
+        ({"n_predators": 3}, "n_predators: .* got 3"),
+        ({"n_predators": 2.0}, "n_predators: .* got 2.0"),
+        ({"n_predators": True}, "n_predators: .* got True"),
+        ({"capture_reward": math.nan}, "capture_reward must be a finite number, got nan"),
+        ({"collision_reward": math.inf}, "collision_reward must be a finite number, got inf"),
+        ({"failed_capture_reward": -math.inf}, "failed_capture_reward must be a finite number, got -inf"),
+        ({"step_reward": "-1"}, "step_reward must be a finite number"),
+        ({"step_reward": None}, "step_reward must be a finite number"),
+        ({"capture_reward": True}, "capture_reward must be a finite number"),
+        ({"prey_stay_probability": -0.1}, r"prey_stay_probability must be a number in \[0, 1\], got -0.1"),
+        ({"prey_stay_probability": 1.1}, r"prey_stay_probability must be a number in \[0, 1\]"),
+        ({"prey_stay_probability": math.nan}, r"prey_stay_probability must be a number in \[0, 1\]"),
+        ({"prey_stay_probability": "0.2"}, r"prey_stay_probability must be a number in \[0, 1\]"),
+        ({"prey_stay_probability": True}, r"prey_stay_probability must be a number in \[0, 1\]"),
+        ({"max_cycles": 0}, "max_cycles must be a positive integer, got 0"),
+        ({"max_cycles": -3}, "max_cycles must be a positive integer"),
+        ({"max_cycles": 10.0}, "max_cycles must be a positive integer"),
+        ({"max_cycles": math.inf}, "max_cycles must be a positive integer"),
+        ({"max_cycles": True}, "max_cycles must be a positive integer"),
+        ({"render_mode": "rgb"}, r"render_mode must be None or one of \['ansi', 'rgb_array', 'human'\], got 'rgb'"),
+        ({"render_mode": "Human"}, "render_mode must be None or one of"),
+        ({"render_mode": 1}, "render_mode must be None or one of"),
+    ],
+)
+def test_invalid_constructor_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        PredatorPreyEnv(**kwargs)
+    with pytest.raises(ValueError, match=match):  # the joint env passes them through
+        PredatorPreyJointEnv(**kwargs)
+
+
+def test_valid_constructor_edge_values():
+    for kwargs in (
+        {"grid_size": 3},
+        {"grid_size": np.int64(5)},
+        {"prey_stay_probability": 0},
+        {"prey_stay_probability": 1},
+        {"max_cycles": 1},
+        {"capture_reward": np.float32(2.5), "step_reward": 0},
+        {"render_mode": None},
+    ):
+        env = PredatorPreyEnv(**kwargs)
+        env.reset(seed=0)
+        _, rewards, _, _, _ = env.step({P0: 0, P1: 0})
+        assert all(type(r) is float for r in rewards.values())
+
+
+def test_unknown_constructor_argument():
+    with pytest.raises(TypeError, match="unexpected keyword argument 'gridsize'"):
+        PredatorPreyEnv(gridsize=10)
+
+
+# -- joint env ----------------------------------------------------------------------
+
+
+@pytest.fixture
+def joint():
+    env = PredatorPreyJointEnv()
+    env.reset(seed=4)
+    env.step([0, 0])
+    return env
+
+
+@pytest.mark.parametrize("action", [[0], [0, 0, 0], [[0, 0]], 0, np.zeros((2, 1), dtype=np.int64), []])
+def test_joint_env_wrong_shape_action(joint, action):
+    assert_rejected(joint.game, lambda: joint.step(action), ValueError, r"joint action must have shape \(2,\)")
+
+
+def test_joint_env_out_of_range_and_wrong_type_actions(joint):
+    assert_rejected(joint.game, lambda: joint.step([5, 0]), ValueError, r"action for predator_0 must be in \[0, 5\)")
+    assert_rejected(joint.game, lambda: joint.step([0, -1]), ValueError, r"action for predator_1 must be in")
+    assert_rejected(joint.game, lambda: joint.step([0.5, 1]), TypeError, "action for predator_0 must be an integer")
+
+
+# -- state encoding -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "state, match",
+    [
+        ([1, 0, 2], "not a state of this environment"),
+        ([[1, 0], [2, 0]], "not a state of this environment"),
+        ([1, 0, 2, 0, 0], "not a state of this environment"),
+        ([10, 0, 2, 0], "not a state of this environment"),
+        ([1, 0, 2, -1], "not a state of this environment"),
+        ([1.5, 0, 2, 0], "not a state of this environment"),
+        ([1.0, 0, 2, 0], "not a state of this environment"),
+        (["1", "0", "2", "0"], "not a state of this environment"),
+        ([True, False, False, True], "not a state of this environment"),
+        (None, "not a state of this environment"),
+        ([0, 0, 2, 0], "not a reachable state .*a predator on the prey"),
+        ([3, 4, 0, 0], "not a reachable state"),
+        ([3, 4, 3, 4], "not a reachable state .*on the other"),
+    ],
+)
+def test_state_index_of_invalid_state(state, match):
+    env = PredatorPreyEnv()
+    with pytest.raises(ValueError, match=match):
+        env.state_index(state)
+
+
+def test_state_index_accepts_integer_arrays_and_lists():
+    env = PredatorPreyEnv()
+    i = env.state_index(np.array([1, 0, 2, 0], dtype=np.int64))
+    assert i == env.state_index([1, 0, 2, 0]) == env.state_index(np.array([1, 0, 2, 0], dtype=np.uint8)) == 0
+    assert env.state_index((9, 9, 8, 9)) == env.n_states - 1
+
+
+@pytest.mark.parametrize("index", [-1, 9702, 10**6, 1.0, 0.5, True, "3", None, np.int64(9702)])
+def test_state_from_index_out_of_range(index):
+    env = PredatorPreyEnv()
+    with pytest.raises(ValueError, match=r"state index must be an integer in \[0, 9702\)"):
+        env.state_from_index(index)
+
+
+def test_state_from_index_accepts_numpy_integers():
+    env = PredatorPreyEnv()
+    np.testing.assert_array_equal(env.state_from_index(np.int64(9701)), [9, 9, 8, 9])
+    np.testing.assert_array_equal(env.state_from_index(0), [1, 0, 2, 0])

@@ -1,0 +1,174 @@
+"""Seeding: the same seed reproduces whole runs (across resets), different seeds differ,
+a reset without a seed continues the stream, and every view of the game shares it."""
+
+import numba
+import numpy as np
+from gymnasium.utils import seeding
+
+from pursuit_env import PredatorPreyEnv, PredatorPreyJointEnv, rules
+
+P0, P1 = "predator_0", "predator_1"
+
+
+def _record_parallel(env, seed, n_steps, action_seed=0):
+    """Everything observable over ``n_steps`` random steps; ``reset()`` (no seed) after each end."""
+    actions = np.random.default_rng(action_seed).integers(0, 5, size=(n_steps, 2))
+    obs, infos = env.reset(seed=seed)
+    record = [("reset", env.positions, obs[P0].tolist(), obs[P1].tolist(), infos)]
+    for a0, a1 in actions.tolist():
+        obs, rewards, terms, truncs, infos = env.step({P0: a0, P1: a1})
+        record.append((env.positions, obs[P0].tolist(), obs[P1].tolist(), rewards, terms, truncs, infos))
+        if terms[P0] or truncs[P0]:
+            obs, infos = env.reset()
+            record.append(("reset", env.positions, obs[P0].tolist(), obs[P1].tolist(), infos))
+    return record
+
+
+def _events(record):
+    return [r[-1][P0]["event"] for r in record if r[0] != "reset"]
+
+
+def test_same_seed_same_whole_run_across_resets():
+    # A small grid and short episodes, so the 2,000 steps span many episodes and events.
+    a = _record_parallel(PredatorPreyEnv(grid_size=4, max_cycles=50), seed=123, n_steps=2000)
+    b = _record_parallel(PredatorPreyEnv(grid_size=4, max_cycles=50), seed=123, n_steps=2000)
+    assert a == b
+    events = _events(a)
+    n_resets = sum(r[0] == "reset" for r in a)
+    # The run really exercises the randomness: relocations, prey moves, several episodes.
+    assert {"capture", "collision", "failed_capture", None} <= set(events)
+    assert n_resets > 20
+
+
+def test_same_seed_same_run_on_the_default_grid():
+    a = _record_parallel(PredatorPreyEnv(max_cycles=300), seed=7, n_steps=2000, action_seed=1)
+    b = _record_parallel(PredatorPreyEnv(max_cycles=300), seed=7, n_steps=2000, action_seed=1)
+    assert a == b
+
+
+def test_different_seeds_differ():
+    a = _record_parallel(PredatorPreyEnv(grid_size=4, max_cycles=50), seed=1, n_steps=500)
+    b = _record_parallel(PredatorPreyEnv(grid_size=4, max_cycles=50), seed=2, n_steps=500)
+    assert a != b
+    # Not only the start: with the start forced equal, the prey's moves still differ.
+    env_a, env_b = PredatorPreyEnv(), PredatorPreyEnv()
+    positions = {"prey": (5, 5), P0: (0, 0), P1: (0, 2)}
+    walks = []
+    for env, seed in ((env_a, 1), (env_b, 2)):
+        env.reset(seed=seed, options={"positions": positions})
+        walk = []
+        for _ in range(50):
+            env.step({P0: 0, P1: 0})
+            walk.append(env.positions["prey"])
+        walks.append(walk)
+    assert walks[0] != walks[1]
+
+
+def test_reset_without_seed_continues_the_stream():
+    """reset(seed=s) then reset() draws the next start from the same generator, which is
+    exactly rules.random_start on a generator seeded as Gymnasium seeds."""
+    env = PredatorPreyEnv()
+    rng, _ = seeding.np_random(42)
+    g = env.grid_size
+    env.reset(seed=42)
+    starts = [env._cells]
+    for _ in range(5):
+        env.reset()
+        starts.append(env._cells)
+    expected = [rules.random_start(rng, g * g) for _ in range(6)]
+    assert starts == expected
+    assert len(set(starts)) == 6  # not the same start again and again
+    assert env.np_random_seed == 42
+
+
+def test_reset_with_seed_restarts_the_stream():
+    env = PredatorPreyEnv()
+    first = _record_parallel(env, seed=5, n_steps=300)
+    again = _record_parallel(env, seed=5, n_steps=300)  # same env object, reseeded
+    assert first == again
+
+
+def test_positions_option_does_not_consume_randomness():
+    """A start given by options draws nothing: the game after it is the one a fresh
+    generator with the same seed gives."""
+    positions = {"prey": (5, 5), P0: (0, 0), P1: (0, 2)}
+    env = PredatorPreyEnv()
+    env.reset(seed=11, options={"positions": positions})
+    state_after_reset = env.np_random.bit_generator.state
+    assert state_after_reset == seeding.np_random(11)[0].bit_generator.state
+
+
+def test_joint_env_same_seed_same_trajectory():
+    def run(seed):
+        env = PredatorPreyJointEnv(grid_size=4, max_cycles=50)
+        actions = np.random.default_rng(3).integers(0, 5, size=(2000, 2))
+        obs, _ = env.reset(seed=seed)
+        out = [obs.tolist()]
+        for action in actions:
+            obs, reward, terminated, truncated, info = env.step(action)
+            out.append((obs.tolist(), reward, terminated, truncated, info))
+            if terminated or truncated:
+                obs, _ = env.reset()
+                out.append(obs.tolist())
+        return out
+
+    assert run(9) == run(9)
+    assert run(9) != run(10)
+
+
+def test_joint_env_and_parallel_env_play_the_same_game_from_the_same_seed():
+    n = 2000
+    par = _record_parallel(PredatorPreyEnv(grid_size=4, max_cycles=50), seed=77, n_steps=n, action_seed=4)
+    joint = PredatorPreyJointEnv(grid_size=4, max_cycles=50)
+    actions = np.random.default_rng(4).integers(0, 5, size=(n, 2))
+    obs, _ = joint.reset(seed=77)
+    out = [("reset", joint.game.positions, obs.tolist())]
+    for action in actions:
+        obs, reward, terminated, truncated, info = joint.step(action)
+        out.append((joint.game.positions, obs.tolist(), reward, terminated, truncated, info["event"]))
+        if terminated or truncated:
+            obs, _ = joint.reset()
+            out.append(("reset", joint.game.positions, obs.tolist()))
+    expected = []
+    for r in par:
+        if r[0] == "reset":
+            expected.append(("reset", r[1], r[2]))
+        else:
+            positions, o0, _, rewards, terms, truncs, infos = r
+            expected.append((positions, o0, sum(rewards.values()), terms[P0], truncs[P0], infos[P0]["event"]))
+    assert out == expected
+
+
+@numba.njit
+def _compiled_run(prey, p0, p1, actions, rng, neighbors, grid_size, stay_probability, out):
+    for t in range(actions.shape[0]):
+        event, failed, prey, p0, p1 = rules.step(
+            prey, p0, p1, actions[t, 0], actions[t, 1], rng, neighbors, grid_size, stay_probability
+        )
+        out[t, 0], out[t, 1], out[t, 2], out[t, 3], out[t, 4] = event, failed, prey, p0, p1
+        if event == rules.CAPTURE:
+            return t + 1
+    return actions.shape[0]
+
+
+def test_compiled_rules_replay_the_interpreted_env():
+    """rules.step compiled by numba and the ParallelEnv consume the same stream the same
+    way: from one seed and one action sequence they produce the same game, step by step."""
+    g, n = 4, 3000
+    neighbors = np.array(rules.neighbor_table(g), dtype=np.int64)
+    actions = np.random.default_rng(5).integers(0, 5, size=(n, 2))
+    env = PredatorPreyEnv(grid_size=g, max_cycles=n)
+    env.reset(seed=31)
+    prey, p0, p1 = env._cells
+    out = np.zeros((n, 5), dtype=np.int64)
+    rng = np.random.Generator(np.random.PCG64())
+    rng.bit_generator.state = env.np_random.bit_generator.state  # a copy of the env's stream, as it is now
+    steps = _compiled_run(prey, p0, p1, actions, rng, neighbors, g, 0.2, out)
+    assert steps > 10
+    events = set()
+    for t in range(steps):
+        _, _, _, _, infos = env.step({P0: int(actions[t, 0]), P1: int(actions[t, 1])})
+        assert rules.EVENT_NAMES[out[t, 0]] == infos[P0]["event"], t
+        assert env._cells == tuple(out[t, 2:].tolist()), t
+        events.add(infos[P0]["event"])
+    assert {"collision", "failed_capture", None} <= events
