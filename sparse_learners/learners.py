@@ -70,6 +70,8 @@ class TabularLearners:
         self._n_joint_actions = int(np.prod(self.n_actions))
         self._observation_keys = _observation_keys
         self._encode_state = state_encoder or key_encoder(env.state_space, "state")
+        # Keys made by user encoders: load() needs the same encoders again.
+        self._custom_keys = (_observation_encoders if _observation_keys else state_encoder) is not None
         if _observation_keys:
             self._encode_observation = _observation_encoders or [
                 key_encoder(env.observation_space(agent), f"observation of {agent}") for agent in self.agents
@@ -140,6 +142,16 @@ class TabularLearners:
         """Hold ``ind_q`` and the 2-D view of it that the kernels index (see :mod:`sparse_learners.kernels`)."""
         self._ind_q = ind_q
         self._ind_flat = ind_q.reshape(-1, ind_q.shape[2])
+
+    # Copies and pickles must keep _ind_flat a view of _ind_q (copying both would detach them).
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state.pop("_ind_flat", None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._set_ind_q(self._ind_q)
 
     def _grow(self):
         """Make room for the rows just added (growing tables double their capacity)."""
@@ -435,6 +447,7 @@ class TabularLearners:
             "observation_rows": [[[list(k), r] for k, r in rows.items()] for rows in self._obs_rows],
             "rng_state": self._rng.bit_generator.state,
             "env_seed": self._env_seed,
+            "custom_keys": self._custom_keys,
             "engine_env_rng_state": None if self._engine_env_rng is None else self._engine_env_rng.bit_generator.state,
         }
         arrays = {
@@ -449,10 +462,11 @@ class TabularLearners:
             np.savez(f, **arrays)
 
     @classmethod
-    def load(cls, path, *, coordinated=None):
+    def load(cls, path, *, coordinated=None, state_encoder=None, observation_encoders=None):
         """Read a learner written by :meth:`save`; raises ``ValueError`` on a corrupt,
         foreign or mismatched file. ``coordinated`` is needed only to keep growing
-        tables (states unseen at save time); without it such a state raises."""
+        tables (states unseen at save time); without it such a state raises. A learner
+        built with a ``state_encoder`` (or ``observation_encoders``) needs the same again."""
         try:
             archive = np.load(path, allow_pickle=False)
             if not isinstance(archive, np.lib.npyio.NpzFile):
@@ -467,14 +481,16 @@ class TabularLearners:
             raise ValueError(f"{path}: format version {version!r}, this library reads {FORMAT_VERSION}")
         if meta.get("class") != cls.__name__:
             raise ValueError(f"{path} holds a {meta.get('class')}, not a {cls.__name__}")
+        if meta.get("custom_keys") and state_encoder is None and observation_encoders is None:
+            raise ValueError(f"{path}: saved with a custom state_encoder or observation_encoders; pass the same to load()")
         learner = cls.__new__(cls)
         try:
-            learner._restore(meta, arrays, coordinated)
+            learner._restore(meta, arrays, coordinated, state_encoder, observation_encoders)
         except (KeyError, TypeError, ValueError, IndexError) as error:
             raise ValueError(f"{path}: inconsistent learner archive ({error!r})") from error
         return learner
 
-    def _restore(self, meta, arrays, coordinated):
+    def _restore(self, meta, arrays, coordinated, state_encoder=None, observation_encoders=None):
         h = meta["hyperparameters"]
         self.alpha, self.gamma, self.temperature = h["alpha"], h["gamma"], h["temperature"]
         self.initial_q, self.exploration, self.epsilon, self.shares = h["initial_q"], h["exploration"], h["epsilon"], h["shares"]
@@ -511,8 +527,9 @@ class TabularLearners:
         if self._exact:
             self._index_coordinated = arrays["index_coordinated"].astype(np.bool_)
             self._index_row = arrays["index_row"].astype(np.int64)
-        self._encode_state = _as_key
-        self._encode_observation = [_as_key] * len(self.agents)
+        self._encode_state = state_encoder or _as_key
+        self._encode_observation = observation_encoders or [_as_key] * len(self.agents)
+        self._custom_keys = bool(meta.get("custom_keys", False))
         self._scratch = np.empty(max(self._n_joint_actions, int(self.n_actions.max()), 3 * len(self.agents)))
 
 

@@ -1,0 +1,294 @@
+"""Rejected input: clear errors, and nothing half-updated (tables, sizes, streams and the
+episode count are as before every rejected call).
+
+(Named test_learners_bad_input.py, not test_bad_input.py: tests/pursuit_env has a
+test_bad_input.py, and pytest's default import mode cannot collect two test modules of
+the same name in directories without __init__.py.)
+"""
+
+import math
+
+import numpy as np
+import pytest
+from gymnasium import spaces
+from sparse_helpers import ExactTableEnv, S, SpacesEnv, TableEnv, obs, set_individual, set_joint, tiny_env
+
+from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners
+
+
+def coordinated_from_2(state):
+    return bool(state[0] >= 2)
+
+
+class Snapshot:
+    def __init__(self, learner):
+        self.learner = learner
+        self.joint = learner._joint_q.copy()
+        self.ind = learner._ind_q.copy()
+        self.n_values = learner.n_values
+        self.rng = learner._rng.bit_generator.state
+        self.episodes = learner.episodes_trained
+
+    def assert_unchanged(self):
+        learner = self.learner
+        assert np.array_equal(learner._joint_q, self.joint)
+        assert np.array_equal(learner._ind_q, self.ind)
+        assert learner.n_values == self.n_values
+        assert learner._rng.bit_generator.state == self.rng
+        assert learner.episodes_trained == self.episodes
+
+
+def raising_on_3(state):
+    if state[0] == 3:
+        raise KeyError("no such cell")
+    return bool(state[0] >= 2)
+
+
+@pytest.fixture
+def trained_learner():
+    """A sparse learner on growing tables with values in states 0 (uncoordinated) and 2
+    (coordinated); its predicate raises on state 3."""
+    learner = SparseTabularLearners(tiny_env(), coordinated=raising_on_3, alpha=0.5, seed=0)
+    set_individual(learner, 0, [[1.0, 2.0], [3.0, 4.0, 5.0]])
+    set_joint(learner, 2, [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    return learner
+
+
+# -- hyperparameters --
+
+@pytest.mark.parametrize("name,value", [
+    ("alpha", 0), ("alpha", 0.0), ("alpha", 1.5), ("alpha", -0.1), ("alpha", math.nan), ("alpha", True),
+    ("alpha", "0.3"), ("alpha", None),
+    ("gamma", 1), ("gamma", 1.0), ("gamma", -0.1), ("gamma", math.nan), ("gamma", False),
+    ("temperature", 0), ("temperature", -1), ("temperature", math.nan), ("temperature", math.inf),
+    ("temperature", True),
+    ("epsilon", -0.1), ("epsilon", 1.1), ("epsilon", math.nan), ("epsilon", True),
+    ("initial_q", math.inf), ("initial_q", -math.inf), ("initial_q", math.nan), ("initial_q", True),
+])
+@pytest.mark.parametrize("cls", [IndependentLearners, MDPLearners, SparseTabularLearners])
+def test_invalid_hyperparameters(cls, name, value):
+    kwargs = {"coordinated": coordinated_from_2} if cls is SparseTabularLearners else {}
+    with pytest.raises(ValueError, match=rf"^{name} must be"):
+        cls(tiny_env(), **{name: value}, **kwargs)
+
+
+@pytest.mark.parametrize("name,value", [
+    ("alpha", 1), ("alpha", 1e-9), ("alpha", np.float64(0.3)), ("gamma", 0), ("gamma", 0.999),
+    ("temperature", 1e-6), ("temperature", 1e6), ("epsilon", 0), ("epsilon", 1), ("initial_q", -1e300),
+    ("initial_q", np.int64(3)),
+])
+def test_boundary_hyperparameters_are_accepted(name, value):
+    learner = MDPLearners(tiny_env(), **{name: value})
+    assert getattr(learner, name) == float(value) and type(getattr(learner, name)) is float
+
+
+def test_unknown_exploration_and_shares():
+    with pytest.raises(ValueError,
+                       match=r"exploration must be one of \['boltzmann', 'epsilon_greedy'\], got 'softmax'"):
+        MDPLearners(tiny_env(), exploration="softmax")
+    with pytest.raises(ValueError, match=r"shares must be one of \['equal', 'q', 'reward'\], got 'proportional'"):
+        SparseTabularLearners(tiny_env(), coordinated=coordinated_from_2, shares="proportional")
+    with pytest.raises(ValueError, match='key must be "state" or "observation"'):
+        IndependentLearners(tiny_env(), key="obs")
+    with pytest.raises(TypeError, match="coordinated must be a callable"):
+        SparseTabularLearners(tiny_env(), coordinated=True)
+
+
+@pytest.mark.parametrize("space", [spaces.Box(0.0, 1.0, shape=(1,)), spaces.MultiDiscrete([2, 2]),
+                                   spaces.MultiBinary(2)])
+def test_non_discrete_action_space(space):
+    env = SpacesEnv(spaces.Discrete(3), [spaces.Discrete(2), space])
+    with pytest.raises(TypeError, match="action space of agent_1 is") as error:
+        MDPLearners(env)
+    assert repr(space) in str(error.value) and "Discrete action spaces" in str(error.value)
+
+
+# -- the predicate --
+
+@pytest.mark.parametrize("answer", [1, 0, None, "yes", np.array([True]), 1.0])
+def test_predicate_returning_a_non_bool_names_the_state(answer):
+    with pytest.raises(TypeError, match=r"must return a bool, got .* on state array\(\[0\]\)"):
+        SparseTabularLearners(ExactTableEnv(4, [2, 3], None), coordinated=lambda s: answer)
+    learner = SparseTabularLearners(tiny_env(), coordinated=lambda s: answer if s[0] == 1 else False)
+    learner.values(obs(learner, 0), S(0))
+    snap = Snapshot(learner)
+    with pytest.raises(TypeError, match=r"on state array\(\[1\]\)"):
+        learner.values(obs(learner, 1), S(1))
+    snap.assert_unchanged()
+
+
+def test_predicate_returning_numpy_bool_is_accepted():
+    learner = SparseTabularLearners(ExactTableEnv(4, [2, 3], None), coordinated=lambda s: s[0] >= 2)
+    assert learner.n_values == 2 * 6 + 2 * 5
+
+
+def test_raising_predicate_names_the_state_at_construction():
+    with pytest.raises(RuntimeError, match=r"predicate raised on state array\(\[3\]\): KeyError\('no such cell'\)"):
+        SparseTabularLearners(ExactTableEnv(4, [2, 3], None), coordinated=raising_on_3)
+
+
+def test_raising_predicate_in_update_changes_nothing(trained_learner):
+    learner = trained_learner
+    snap = Snapshot(learner)
+    actions, rewards = {"agent_0": 1, "agent_1": 2}, {"agent_0": 1.0, "agent_1": 1.0}
+    for k, k_next in [(0, 3), (3, 0), (2, 3)]:
+        with pytest.raises(RuntimeError, match=r"on state array\(\[3\]\)"):
+            learner.update(obs(learner, k), S(k), actions, rewards, obs(learner, k_next), S(k_next), terminated=False)
+        snap.assert_unchanged()
+    for call in (lambda: learner.act(obs(learner, 3), S(3)), lambda: learner.values(obs(learner, 3), S(3)),
+                 lambda: learner.act(obs(learner, 3), S(3), explore=True)):
+        with pytest.raises(RuntimeError, match=r"on state array\(\[3\]\)"):
+            call()
+        snap.assert_unchanged()
+    # nothing was remembered about state 3: the predicate is asked (and raises) again
+    with pytest.raises(RuntimeError, match=r"on state array\(\[3\]\)"):
+        learner.values(obs(learner, 3), S(3))
+
+
+def test_raising_predicate_for_the_next_of_a_new_state_updates_no_value(trained_learner):
+    """The first state is new (state 1), the next one raises: no existing value changes and
+    no value is updated (the new state may be registered, with initial values only)."""
+    learner = trained_learner
+    snap = Snapshot(learner)
+    with pytest.raises(RuntimeError, match=r"on state array\(\[3\]\)"):
+        learner.update(obs(learner, 1), S(1), {"agent_0": 1, "agent_1": 2}, {"agent_0": 1.0, "agent_1": 1.0},
+                       obs(learner, 3), S(3), terminated=False)
+    n = len(snap.ind)
+    assert np.array_equal(learner._joint_q[: len(snap.joint)], snap.joint)
+    assert np.array_equal(learner._ind_q[:n], snap.ind)
+    assert (learner._ind_q[n:] == learner.initial_q).all()
+    assert (learner._joint_q[len(snap.joint):] == learner.initial_q).all()
+    assert learner.values(obs(learner, 1), S(1)).keys() == {"agent_0", "agent_1"}
+    assert all((v == learner.initial_q).all() for v in learner.values(obs(learner, 1), S(1)).values())
+
+
+def test_raising_predicate_during_learn_names_the_state():
+    env = TableEnv(4, [1, 1], lambda s, a: (s + 1, (0.0, 0.0), False), max_steps=10)
+    learner = SparseTabularLearners(env, coordinated=raising_on_3, seed=0)
+    with pytest.raises(RuntimeError, match=r"on state array\(\[3\]\)"):
+        learner.learn(env, 1, backend="python")
+
+
+# -- agents, actions and rewards --
+
+@pytest.mark.parametrize("bad", [
+    {"agent_0": S(0)},  # missing
+    {"agent_0": S(0), "agent_1": S(0), "agent_2": S(0)},  # unknown
+    {"agent_0": S(0), "agent_9": S(0)},  # both
+])
+def test_act_and_values_with_missing_or_unknown_agents(trained_learner, bad):
+    learner = trained_learner
+    snap = Snapshot(learner)
+    for call in (learner.act, learner.values):
+        with pytest.raises(ValueError, match=r"observations must have exactly the agents \['agent_0', 'agent_1'\]"):
+            call(bad, S(0))
+        snap.assert_unchanged()
+    with pytest.raises(ValueError, match="missing"):
+        learner.act(bad, S(0), explore=True)
+    with pytest.raises(TypeError, match="observations must be a dict keyed by agent, got list"):
+        learner.act([S(0), S(0)], S(0))
+    snap.assert_unchanged()
+
+
+GOOD_ACTIONS = {"agent_0": 1, "agent_1": 2}
+GOOD_REWARDS = {"agent_0": 1.0, "agent_1": -1.0}
+
+
+@pytest.mark.parametrize("actions,rewards,error,match", [
+    ({"agent_0": 1}, GOOD_REWARDS, ValueError, r"actions must have exactly the agents.*missing \['agent_1'\]"),
+    ({**GOOD_ACTIONS, "agent_2": 0}, GOOD_REWARDS, ValueError, r"actions must .*unknown \['agent_2'\]"),
+    (GOOD_ACTIONS, {"agent_1": 1.0}, ValueError, r"rewards must have exactly the agents.*missing \['agent_0'\]"),
+    (GOOD_ACTIONS, {**GOOD_REWARDS, "x": 0.0}, ValueError, r"rewards must .*unknown \['x'\]"),
+    ({"agent_0": 2, "agent_1": 0}, GOOD_REWARDS, ValueError, r"action of agent_0 out of range: 2"),
+    ({"agent_0": 0, "agent_1": -1}, GOOD_REWARDS, ValueError, r"action of agent_1 out of range: -1"),
+    ({"agent_0": 1.0, "agent_1": 0}, GOOD_REWARDS, TypeError, r"action of agent_0 must be an integer, got 1.0"),
+    ({"agent_0": True, "agent_1": 0}, GOOD_REWARDS, TypeError, r"action of agent_0 must be an integer, got True"),
+    (GOOD_ACTIONS, {"agent_0": "a lot", "agent_1": 0.0}, ValueError, "could not convert"),
+    (GOOD_ACTIONS, {"agent_0": None, "agent_1": 0.0}, TypeError, "float"),
+    ([1, 2], GOOD_REWARDS, TypeError, "actions must be a dict keyed by agent, got list"),
+])
+@pytest.mark.parametrize("k,k_next", [(0, 2), (2, 0), (0, 0), (2, 2)])
+def test_update_with_bad_actions_or_rewards_changes_nothing(trained_learner, actions, rewards, error, match, k,
+                                                            k_next):
+    learner = trained_learner
+    snap = Snapshot(learner)
+    with pytest.raises(error, match=match):
+        learner.update(obs(learner, k), S(k), actions, rewards, obs(learner, k_next), S(k_next), terminated=False)
+    snap.assert_unchanged()
+    # the same call with good input does change a value (the rejection is what kept them)
+    learner.update(obs(learner, k), S(k), GOOD_ACTIONS, GOOD_REWARDS, obs(learner, k_next), S(k_next), terminated=False)
+    assert not (np.array_equal(learner._joint_q, snap.joint) and np.array_equal(learner._ind_q, snap.ind))
+
+
+def test_update_with_bad_observations_changes_nothing(trained_learner):
+    learner = trained_learner
+    snap = Snapshot(learner)
+    with pytest.raises(ValueError, match="observations must have exactly the agents"):
+        learner.update({"agent_0": S(0)}, S(0), GOOD_ACTIONS, GOOD_REWARDS, obs(learner, 2), S(2), terminated=False)
+    with pytest.raises(ValueError, match="observations must have exactly the agents"):
+        learner.update(obs(learner, 0), S(0), GOOD_ACTIONS, GOOD_REWARDS, {"agent_1": S(2)}, S(2), terminated=True)
+    snap.assert_unchanged()
+
+
+def test_update_with_a_state_outside_exact_tables_changes_nothing():
+    learner = SparseTabularLearners(ExactTableEnv(6, [2, 3], None, n_exact=4), coordinated=coordinated_from_2,
+                                    alpha=0.5)
+    set_individual(learner, 0, [[1.0, 2.0], [3.0, 4.0, 5.0]])
+    snap = Snapshot(learner)
+    for k, k_next in [(5, 0), (0, 5)]:
+        with pytest.raises(ValueError, match=r"state array\(\[5\]\) is not one of the env's n_states enumerated"):
+            learner.update(obs(learner, k), S(k), GOOD_ACTIONS, GOOD_REWARDS, obs(learner, k_next), S(k_next),
+                           terminated=False)
+        snap.assert_unchanged()
+
+
+# -- learn and evaluate --
+
+@pytest.mark.parametrize("episodes", [0, -1, 1.5, True, "3", None, np.float64(2.0)])
+def test_learn_and_evaluate_need_a_positive_episode_count(trained_learner, episodes):
+    learner = trained_learner
+    env = TableEnv(4, [2, 3], lambda s, a: (0, (0.0, 0.0), True))
+    snap = Snapshot(learner)
+    with pytest.raises(ValueError, match=r"episodes must be a positive integer, got"):
+        learner.learn(env, episodes)
+    if episodes is not None:  # evaluate(env, None) is "no episodes given", tested below
+        with pytest.raises(ValueError, match=r"episodes must be a positive integer, got"):
+            learner.evaluate(env, episodes)
+    snap.assert_unchanged()
+    assert env.resets == []  # rejected before the env was touched
+
+
+def test_evaluate_argument_errors(trained_learner):
+    learner = trained_learner
+    env = TableEnv(4, [2, 3], lambda s, a: (0, (0.0, 0.0), True))
+    snap = Snapshot(learner)
+    start = {"state": 0}
+    for kwargs, match in [
+        ({}, "evaluate needs episodes"),
+        ({"episodes": 2, "starts": [start]}, "not both"),
+        ({"starts": []}, "non-empty list of starts"),
+        ({"starts": [start], "repeats": 0}, "repeats must be a positive integer"),
+        ({"episodes": 2, "max_steps": 0}, "max_steps must be a positive integer"),
+        ({"episodes": 2, "max_steps": 2.5}, "max_steps must be a positive integer"),
+        ({"episodes": 2, "backend": "gpu"}, "backend must be"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            learner.evaluate(env, **kwargs)
+        snap.assert_unchanged()
+    assert env.resets == []
+    with pytest.raises(ValueError, match="backend must be"):
+        learner.learn(env, 1, backend="gpu")
+    snap.assert_unchanged()
+
+
+def test_env_dropping_an_agent_mid_episode():
+    class Dropping(TableEnv):
+        def step(self, actions):
+            out = super().step(actions)
+            self.agents = self.possible_agents[:1]
+            return out
+
+    env = Dropping(2, [1, 1], lambda s, a: (1, (0.0, 0.0), False), max_steps=5)
+    learner = MDPLearners(env, seed=0)
+    with pytest.raises(RuntimeError, match="all agents to act until the episode ends"):
+        learner.learn(env, 1, backend="python")
