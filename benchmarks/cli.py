@@ -88,12 +88,10 @@ def _protocol(args, **overrides):
     return protocol
 
 
-def reproduce(args, protocol=None, out=None):
+def reproduce(args, protocol, out):
     """Run (or resume) one protocol into ``out``; write the reports; return the summary."""
     from benchmarks.report import write_reports
 
-    protocol = protocol or _protocol(args)
-    out = Path(out or args.out)
     began = time.perf_counter()
     results = run_all(protocol, out, workers=args.workers, backend=args.backend, ray_address=args.ray_address,
                       quiet=args.quiet)
@@ -104,12 +102,11 @@ def reproduce(args, protocol=None, out=None):
     return summary
 
 
-def sensitivity(args):
+def sensitivity(args, protocols):
     """The protocol once per initial Q-value, each in ``out/initial_q=<v>``; a comparison table."""
     from benchmarks.report import LABELS
     from benchmarks.runner import write_atomic
 
-    protocols = [_protocol(args, initial_q=q) for q in args.initial_q]
     rows = ["| initial Q | " + " | ".join(LABELS[m] for m in args.methods) + " |",
             "|---|" + "---|" * len(args.methods)]
     for protocol in protocols:
@@ -124,14 +121,19 @@ def sensitivity(args):
 def main(argv=None):
     try:
         args = _parser().parse_args(argv)
+        # Every argument is checked before anything starts or is written.
+        if args.command == "reproduce":
+            protocols = [_protocol(args)]
+        else:
+            protocols = [_protocol(args, initial_q=q) for q in args.initial_q]
         if args.backend == "ray":
             check_ray(args.ray_address)
         if args.command == "reproduce":
-            reproduce(args)
+            reproduce(args, protocols[0], args.out)
         else:
-            sensitivity(args)
+            sensitivity(args, protocols)
     except BenchError as error:
-        print(f"pursuit-bench: error: {error}", file=sys.stderr)
+        print(f"pursuit-bench: error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pursuit-bench: interrupted; finished runs are kept, rerun to resume", file=sys.stderr)

@@ -8,6 +8,7 @@ only, so a run's result does not depend on which worker runs it or in which orde
 """
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 
@@ -52,6 +53,10 @@ class Protocol:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be a positive integer, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"--seed must be a non-negative integer, got {self.seed!r}")
+        if not math.isfinite(self.initial_q):
+            raise ValueError(f"--initial-q must be a finite number, got {self.initial_q!r}")
         if self.episodes % self.eval_every:
             raise ValueError(f"--eval-every {self.eval_every} does not divide --episodes {self.episodes}")
         unknown = [m for m in self.methods if m not in METHODS]

@@ -93,7 +93,7 @@ def table_md(summary):
         f"evaluation ({protocol['starts']} starts x {protocol['repeats']} greedy episodes each), 95% bootstrap "
         "interval over runs.",
         "",
-        "| Method | Paper | Ours | 95% CI | State-action values | Converged at episode | Capped episodes |",
+        "| Method | Paper | Ours | 95% CI | State-action values | Converged at episode | Capped (last eval / all) |",
         "|---|---|---|---|---|---|---|",
     ]
     for method, m in summary["methods"].items():
@@ -101,7 +101,7 @@ def table_md(summary):
         n_values = f"{m['n_values']:,}" if m["n_values"] is not None else "-"
         lines.append(
             f"| {LABELS[method]} | {paper} | {m['final_capture_time']:.2f} | [{m['ci95'][0]:.2f}, {m['ci95'][1]:.2f}] "
-            f"| {n_values} | {m['converged_episode']:,} | {m['capped_episodes']} |"
+            f"| {n_values} | {m['converged_episode']:,} | {m['capped_final_evaluation']} / {m['capped_episodes']} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -7,15 +7,22 @@ the finished runs; different arguments are refused rather than mixed.
 """
 
 import json
+import logging
 import os
+import socket
 import sys
 import tempfile
+import zipfile
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
 from benchmarks import protocol as protocol_module
+
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 class BenchError(Exception):
@@ -36,10 +43,10 @@ def prepare_out(out, protocol):
     if stored.exists():
         try:
             existing = json.loads(stored.read_text())
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError):  # ValueError: json.JSONDecodeError, UnicodeDecodeError
             existing = None
         if existing != wanted:
-            differing = sorted(k for k in wanted if not isinstance(existing, dict) or existing.get(k) != wanted[k])
+            differing = sorted(k for k in wanted if existing.get(k) != wanted[k]) if isinstance(existing, dict) else []
             raise BenchError(
                 f"--out {out} holds results of different arguments ({', '.join(differing) or 'unreadable protocol.json'});"
                 " use another --out or delete it"
@@ -56,6 +63,7 @@ def write_atomic(path, data):
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for everyone to read
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
@@ -82,10 +90,10 @@ def load_run(runs_dir, method, run):
     try:
         with np.load(path) as archive:
             result = {k: archive[k] for k in archive.files}
-    except (OSError, ValueError, EOFError):
+        result["method"], result["run"] = str(result["method"]), int(result["run"])
+        result["n_values"], result["wall_time_s"] = int(result["n_values"]), float(result["wall_time_s"])
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
         return None
-    result["method"], result["run"] = str(result["method"]), int(result["run"])
-    result["n_values"], result["wall_time_s"] = int(result["n_values"]), float(result["wall_time_s"])
     return result
 
 
@@ -134,12 +142,31 @@ def check_ray(ray_address):
     except ImportError:
         raise BenchError('--backend ray needs Ray: pip install "sparse-pursuit[ray]"') from None
     if not ray.is_initialized():
+        problem = _unreachable(ray_address)
+        if problem:
+            raise BenchError(f"--ray-address {ray_address}: cannot connect to Ray ({problem})")
         try:
-            ray.init(address=ray_address, include_dashboard=False, log_to_driver=False,
+            ray.init(address=ray_address, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
                      runtime_env={"env_vars": {"PYTHONWARNINGS": "ignore"}})
         except Exception as error:  # ray raises ConnectionError, RuntimeError, ValueError...
             raise BenchError(f"--ray-address {ray_address}: cannot connect to Ray ({type(error).__name__}: {error})") from None
     return ray
+
+
+def _unreachable(address, timeout=5.0):
+    """Why a ``host:port`` address refuses a TCP connection, or ``None``.
+
+    ``ray.init`` would retry such an address for many minutes; "auto", ``ray://`` and
+    other forms are left to Ray.
+    """
+    host, sep, port = (address or "").rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return None
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as error:
+        return error.strerror or type(error).__name__
+    return None
 
 
 def _execute_ray(protocol, todo, ray_address):

@@ -1,0 +1,61 @@
+"""Learning steps per second of each learner on the pursuit game, generic loop and engine.
+
+Each learner is first trained for ``--warmup`` episodes with the engine (so that episodes
+have their typical learned length and the compile time is paid), then timed repeatedly:
+``--python-episodes`` episodes through the generic loop (the ParallelEnv API) and
+``--engine-episodes`` through the compiled engine, interleaved (python, engine, python,
+...) so that the noise of a shared machine hits both alike. A learning step is one
+``env.step`` plus one update. Reported: the median steps/s of the repeats and the ratio.
+
+    python benchmarks/learner_speed.py [--repeats 5] [--json PATH]
+"""
+
+import argparse
+import json
+import statistics
+import time
+
+from pursuit_env import close_to_coordinate, predator_prey_v0
+from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners
+
+LEARNERS = {
+    "IL": lambda env: IndependentLearners(env, seed=0),
+    "MDP": lambda env: MDPLearners(env, seed=0),
+    "sparse": lambda env: SparseTabularLearners(env, coordinated=close_to_coordinate, seed=0),
+}
+
+
+def steps_per_second(learner, env, episodes, backend):
+    began = time.perf_counter()
+    stats = learner.learn(env, episodes, backend=backend)
+    return stats["steps"].sum() / (time.perf_counter() - began)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--warmup", type=int, default=20_000)
+    parser.add_argument("--python-episodes", type=int, default=300)
+    parser.add_argument("--engine-episodes", type=int, default=20_000)
+    parser.add_argument("--json", help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    figures = {}
+    print(f"{'learner':8s} {'generic steps/s':>16s} {'engine steps/s':>16s} {'ratio':>7s}")
+    for name, make in LEARNERS.items():
+        env = predator_prey_v0.parallel_env()
+        learner = make(env)
+        learner.learn(env, args.warmup, backend="compiled")
+        generic, compiled = [], []
+        for _ in range(args.repeats):
+            generic.append(steps_per_second(learner, env, args.python_episodes, "python"))
+            compiled.append(steps_per_second(learner, env, args.engine_episodes, "compiled"))
+        g, c = statistics.median(generic), statistics.median(compiled)
+        figures[name] = {"generic_steps_per_s": g, "engine_steps_per_s": c, "generic": generic, "engine": compiled}
+        print(f"{name:8s} {g:16,.0f} {c:16,.0f} {c / g:7.1f}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(figures, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

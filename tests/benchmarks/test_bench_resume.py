@@ -1,0 +1,166 @@
+"""Finished runs are kept: resume, interruption, unreadable run files, and refusal of changed arguments."""
+
+import shutil
+import threading
+import time
+
+import pytest
+
+from bench_helpers import (
+    ALL_METHODS,
+    REPORT_FILES,
+    RUNS,
+    SMALL,
+    bench,
+    load_npz,
+    one_error_line,
+    same_run_arrays,
+    snapshot,
+)
+from benchmarks import protocol as protocol_module
+
+ALL_TASKS = [(m, r) for m in ALL_METHODS for r in range(RUNS)]
+
+
+@pytest.fixture
+def calls(monkeypatch):
+    """Record every (method, run) that the runner computes."""
+    recorded = []
+    lock = threading.Lock()
+    real = protocol_module.run
+
+    def counting(protocol, method, run_index):
+        with lock:
+            recorded.append((method, run_index))
+        return real(protocol, method, run_index)
+
+    monkeypatch.setattr(protocol_module, "run", counting)
+    return recorded
+
+
+def _run_files(out):
+    return {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in (out / "runs").iterdir()}
+
+
+def test_rerun_recomputes_only_the_missing_run(baseline_dir, baseline_copy, calls):
+    (baseline_copy / "runs" / "sparse-1.npz").unlink()
+    kept = _run_files(baseline_copy)
+    assert bench("reproduce", *SMALL, "--workers", "2", "--out", baseline_copy) == 0
+    assert calls == [("sparse", 1)]
+    after = _run_files(baseline_copy)
+    assert {name: after[name] for name in kept} == kept  # the other runs are not rewritten
+    assert same_run_arrays(load_npz(baseline_copy / "runs" / "sparse-1.npz"),
+                           load_npz(baseline_dir / "runs" / "sparse-1.npz"))
+    assert (baseline_copy / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()
+    assert (baseline_copy / "table.md").read_bytes() == (baseline_dir / "table.md").read_bytes()
+
+
+def test_rerun_of_a_finished_out_computes_nothing_and_prints_the_table(baseline_dir, baseline_copy, calls, capsys):
+    before = _run_files(baseline_copy)
+    # --workers is not part of the protocol: a different worker count resumes the same results.
+    assert bench("reproduce", *SMALL, "--workers", "1", "--out", baseline_copy, quiet=False) == 0
+    assert calls == []
+    assert _run_files(baseline_copy) == before
+    assert (baseline_copy / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()
+    stdout = capsys.readouterr().out
+    assert stdout.startswith((baseline_dir / "table.md").read_text())
+    assert f"results in {baseline_copy}/" in stdout
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "not a zip"])
+def test_an_unreadable_run_file_is_recomputed(baseline_dir, baseline_copy, calls, damage):
+    path = baseline_copy / "runs" / "IL-0.npz"
+    data = path.read_bytes()
+    path.write_bytes({"truncated": data[: len(data) // 2], "empty": b"", "not a zip": b"hello"}[damage])
+    assert bench("reproduce", *SMALL, "--out", baseline_copy) == 0
+    assert calls == [("IL", 0)]
+    assert (baseline_copy / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()
+
+
+def test_interruption_keeps_the_finished_run_and_a_rerun_completes(baseline_dir, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "out"
+    first = out / "runs" / "IL-0.npz"
+    real = protocol_module.run
+    started = []
+
+    def interrupted(protocol, method, run_index):
+        started.append((method, run_index))
+        if len(started) == 1:
+            return real(protocol, method, run_index)
+        # Interrupt only once the first finished run has been stored.
+        deadline = time.monotonic() + 60
+        while not first.exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(protocol_module, "run", interrupted)
+    assert bench("reproduce", *SMALL, "--workers", "1", "--out", out) == 130
+    assert started[:2] == [("IL", 0), ("IL", 1)]
+    assert "interrupted" in capsys.readouterr().err
+    # The finished run is kept, complete; nothing else was written, no temporary file is left.
+    assert sorted(p.name for p in out.rglob("*")) == ["IL-0.npz", "protocol.json", "runs"]
+    assert same_run_arrays(load_npz(first), load_npz(baseline_dir / "runs" / "IL-0.npz"))
+    stored = first.read_bytes()
+
+    recomputed = []
+
+    def counting(protocol, method, run_index):
+        recomputed.append((method, run_index))
+        return real(protocol, method, run_index)
+
+    monkeypatch.setattr(protocol_module, "run", counting)
+    assert bench("reproduce", *SMALL, "--workers", "1", "--out", out) == 0
+    assert sorted(recomputed) == sorted(t for t in ALL_TASKS if t != ("IL", 0))
+    assert first.read_bytes() == stored
+    for name in REPORT_FILES[1:]:
+        assert (out / name).is_file()
+    assert (out / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()
+
+
+@pytest.mark.parametrize(
+    "extra, differing",
+    [
+        (["--runs", "3"], "runs"),
+        (["--seed", "1"], "seed"),
+        (["--methods", "IL,MDP,sparse"], "methods"),
+        (["--episodes", "300"], "episodes"),
+        (["--eval-every", "50"], "eval_every"),
+        (["--starts", "6"], "starts"),
+        (["--repeats", "3"], "repeats"),
+        (["--eval-cap", "500"], "eval_cap"),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else None,
+)
+def test_a_changed_argument_is_refused_and_nothing_changes(baseline_copy, calls, capsys, extra, differing):
+    before = snapshot(baseline_copy)
+    assert bench("reproduce", *SMALL, "--out", baseline_copy, *extra) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert f"--out {baseline_copy} holds results of different arguments ({differing})" in line
+    assert calls == []
+    assert snapshot(baseline_copy) == before
+
+
+def test_all_changed_arguments_are_named(baseline_copy, capsys):
+    before = snapshot(baseline_copy)
+    assert bench("reproduce", *SMALL, "--runs", "3", "--seed", "2", "--out", baseline_copy) == 2
+    assert "different arguments (runs, seed)" in one_error_line(capsys.readouterr().err)
+    assert snapshot(baseline_copy) == before
+
+
+def test_sensitivity_into_results_of_another_initial_q_is_refused(baseline_dir, tmp_path, capsys):
+    # initial_q is part of the protocol: results of initial Q 0 never mix with those of 5.
+    out = tmp_path / "sens"
+    shutil.copytree(baseline_dir, out / "initial_q=5")
+    before = snapshot(out)
+    assert bench("sensitivity", *SMALL, "--initial-q", "5", "--out", out) == 2
+    assert "different arguments (initial_q)" in one_error_line(capsys.readouterr().err)
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("content", [b"{not json", b"\xff\xfe\x00", b"[1, 2]"])
+def test_an_unreadable_protocol_json_is_refused(baseline_copy, capsys, content):
+    (baseline_copy / "protocol.json").write_bytes(content)
+    before = snapshot(baseline_copy)
+    assert bench("reproduce", *SMALL, "--out", baseline_copy) == 2
+    assert "(unreadable protocol.json)" in one_error_line(capsys.readouterr().err)
+    assert snapshot(baseline_copy) == before

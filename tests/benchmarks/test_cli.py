@@ -1,0 +1,360 @@
+"""``pursuit-bench`` end to end at a small scale: the report files, bad input, the console script, sensitivity."""
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench_helpers import (
+    ALL_METHODS,
+    CSV_HEADER,
+    EPISODES,
+    EVAL_EVERY,
+    PNG_SIGNATURE,
+    REPEATS,
+    REPORT_FILES,
+    RUNS,
+    SMALL,
+    STARTS,
+    bench,
+    curve_lines,
+    one_error_line,
+    read_curves,
+)
+from benchmarks import report
+from benchmarks.protocol import Protocol
+
+N_VALUES = {"IL": 97_020, "MDP": 242_550, "sparse": 115_740, "manual": None}
+EVAL_CAP = Protocol().eval_cap
+SMALL_PROTOCOL = Protocol(episodes=EPISODES, eval_every=EVAL_EVERY, runs=RUNS, starts=STARTS, repeats=REPEATS)
+
+
+def _evaluation_episodes(method):
+    return [0] if method == "manual" else list(range(0, EPISODES + 1, EVAL_EVERY))
+
+
+def _summary(out):
+    return json.loads((Path(out) / "summary.json").read_text())
+
+
+# -- the report files ------------------------------------------------------------------------------------------
+
+
+def test_reproduce_writes_the_four_reports_and_one_file_per_run(baseline_dir):
+    for name in REPORT_FILES:
+        assert (baseline_dir / name).is_file() and (baseline_dir / name).stat().st_size > 0, name
+    assert sorted(p.name for p in (baseline_dir / "runs").iterdir()) == sorted(
+        f"{m}-{r}.npz" for m in ALL_METHODS for r in range(RUNS)
+    )
+    assert json.loads((baseline_dir / "protocol.json").read_text()) == SMALL_PROTOCOL.as_dict()
+    # No temporary file of the atomic writes (nor the writability probe) is left behind.
+    assert [p for p in baseline_dir.rglob(".*")] == []
+
+
+def test_result_files_are_readable_by_everyone(baseline_dir):
+    """Atomic writes go through mkstemp (mode 0600); the results still get the umask's mode."""
+    for path in [*baseline_dir.glob("*.*"), *(baseline_dir / "runs").iterdir()]:
+        assert path.stat().st_mode & 0o044 == 0o044, path
+
+
+def test_curves_csv_has_the_header_and_one_row_per_method_run_and_evaluation(baseline_dir):
+    header, rows = read_curves(baseline_dir)
+    assert header == CSV_HEADER
+    expected = [(m, r, e) for m in ALL_METHODS for r in range(RUNS) for e in _evaluation_episodes(m)]
+    assert [(row["method"], row["run"], row["episode"]) for row in rows] == expected
+    n_episodes = STARTS * REPEATS
+    for row in rows:
+        assert 1 <= row["capture_time"] <= EVAL_CAP
+        assert 0 <= row["capped"] <= n_episodes
+        if row["capped"] == n_episodes:
+            assert row["capture_time"] == EVAL_CAP  # capped episodes count as eval_cap steps
+        # A mean of n_episodes integer step counts: written exactly with 4 decimals.
+        assert abs(row["capture_time"] * n_episodes - round(row["capture_time"] * n_episodes)) < 1e-6
+
+
+def test_summary_json_schema_and_statistics_recomputed_from_the_csv(baseline_dir):
+    summary = _summary(baseline_dir)
+    assert {"protocol", "versions", "seed", "wall_time_s", "methods"} <= set(summary)
+    assert summary["protocol"] == SMALL_PROTOCOL.as_dict()
+    assert summary["seed"] == 0
+    assert isinstance(summary["wall_time_s"], (int, float)) and summary["wall_time_s"] >= 0
+    for package in ("python", "numpy", "numba"):
+        assert isinstance(summary["versions"][package], str)
+    assert list(summary["methods"]) == list(ALL_METHODS)
+
+    _, rows = read_curves(baseline_dir)
+    for method in ALL_METHODS:
+        m = summary["methods"][method]
+        assert {"final_capture_time", "ci95", "n_values", "converged_episode", "capped_episodes"} <= set(m)
+        mine = [row for row in rows if row["method"] == method]
+        episodes = _evaluation_episodes(method)
+        curves = np.array([[row["capture_time"] for row in mine if row["run"] == r] for r in range(RUNS)])
+        assert curves.shape == (RUNS, len(episodes))
+        final = curves[:, -1].mean()
+        assert m["final_capture_time"] == pytest.approx(final, abs=1e-4)
+        low, high = m["ci95"]
+        assert low <= m["final_capture_time"] <= high
+        # Two runs: the bootstrap means are a, (a+b)/2 or b, so the 95% interval is [min, max].
+        assert (low, high) == pytest.approx((curves[:, -1].min(), curves[:, -1].max()), abs=1e-4)
+        assert m["n_values"] == N_VALUES[method]
+        mean_curve = curves.mean(axis=0)
+        within = [e for e, v in zip(episodes, mean_curve) if abs(v - mean_curve[-1]) <= 0.02 * mean_curve[-1]]
+        assert m["converged_episode"] == within[0]
+        assert m["capped_episodes"] == sum(row["capped"] for row in mine)
+        assert m["capped_final_evaluation"] == sum(row["capped"] for row in mine if row["episode"] == episodes[-1])
+        assert m["paper_capture_time"] is None  # not the paper's 200,000 episodes
+
+
+def _table_rows(text):
+    """The data rows of table.md as lists of cell strings."""
+    lines = text.splitlines()
+    start = lines.index("| Method | Paper | Ours | 95% CI | State-action values | Converged at episode | Capped (last eval / all) |")
+    assert lines[start + 1] == "|---|---|---|---|---|---|---|"
+    return [[cell.strip() for cell in line.strip("|").split("|")] for line in lines[start + 2 :] if line]
+
+
+def test_table_md_has_the_paper_column_beside_ours(baseline_dir):
+    text = (baseline_dir / "table.md").read_text()
+    assert text.startswith(
+        f"Capture times after {EPISODES:,} episodes: mean over {RUNS} runs of the last evaluation "
+        f"({STARTS} starts x {REPEATS} greedy episodes each), 95% bootstrap interval over runs."
+    )
+    summary = _summary(baseline_dir)
+    rows = _table_rows(text)
+    assert [row[0] for row in rows] == [report.LABELS[m] for m in ALL_METHODS]
+    for method, row in zip(ALL_METHODS, rows):
+        m = summary["methods"][method]
+        assert row[1] == "-"  # the paper's numbers are for 200,000 episodes only
+        assert row[2] == f"{m['final_capture_time']:.2f}"
+        assert row[3] == f"[{m['ci95'][0]:.2f}, {m['ci95'][1]:.2f}]"
+        assert row[4] == (f"{N_VALUES[method]:,}" if N_VALUES[method] else "-")
+        assert row[5] == f"{m['converged_episode']:,}"
+        assert row[6] == f"{m['capped_final_evaluation']} / {m['capped_episodes']}"
+
+
+def _synthetic_results(protocol, finals):
+    """Runs whose curves fall linearly from 30 to ``finals[method][run]``."""
+    results = []
+    for method in protocol.methods:
+        episodes = protocol.eval_episodes if method != "manual" else protocol.eval_episodes[:1]
+        for run, final in enumerate(finals[method]):
+            results.append({
+                "method": method, "run": run, "episode": episodes,
+                "capture_time": np.linspace(30.0, final, len(episodes)) if len(episodes) > 1 else np.array([final]),
+                "capped": np.zeros(len(episodes), dtype=np.int64), "n_values": N_VALUES[method] or 0,
+                "wall_time_s": 0.0,
+            })
+    return results
+
+
+@pytest.mark.parametrize("episodes, shown", [(200_000, True), (400_000, False), (200, False)])
+def test_paper_numbers_appear_only_for_the_papers_200000_episodes(episodes, shown):
+    protocol = Protocol(episodes=episodes, eval_every=episodes // 2, runs=2)
+    finals = {"IL": [16.0, 17.0], "MDP": [14.0, 14.0], "sparse": [12.0, 14.0], "manual": [14.5, 14.5]}
+    summary = report.summarize(protocol, _synthetic_results(protocol, finals), 1.234)
+    rows = {row[0]: row for row in _table_rows(report.table_md(summary))}
+    paper = {"IL": "16.08", "MDP": "13.92", "sparse": "12.70", "manual": "14.44"}
+    for method in ALL_METHODS:
+        assert summary["methods"][method]["paper_capture_time"] == (report.PAPER_TABLE1[method] if shown else None)
+        assert rows[report.LABELS[method]][1] == (paper[method] if shown else "-")
+    # Hand-computed: curves 30 -> final at episodes 0, e/2, e; final level = mean of the finals.
+    sparse = summary["methods"]["sparse"]
+    assert sparse["final_capture_time"] == 13.0
+    assert sparse["ci95"] == [12.0, 14.0]
+    assert sparse["converged_episode"] == episodes  # the mid-point 21.5 is far from 13
+    assert summary["methods"]["MDP"]["ci95"] == [14.0, 14.0]
+    assert summary["methods"]["manual"]["converged_episode"] == 0
+    assert summary["methods"]["manual"]["n_values"] is None
+    assert summary["wall_time_s"] == 1.23
+    assert rows["Sparse Tabular"][2:4] == ["13.00", "[12.00, 14.00]"]
+
+
+def test_figure3_png_is_a_valid_png(baseline_dir):
+    data = (baseline_dir / "figure3.png").read_bytes()
+    assert data.startswith(PNG_SIGNATURE)
+    import matplotlib.image
+
+    image = matplotlib.image.imread(baseline_dir / "figure3.png")
+    assert image.shape == (540, 840, 4)  # 7 x 4.5 inches at 120 dpi, RGBA
+    assert np.ptp(image[..., :3]) > 0  # not a blank canvas
+
+
+# -- bad input -------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--methods", "IL,foo"], "foo"),
+        (["--methods", "IL,IL"], "twice"),
+        (["--episodes", "0"], "--episodes"),
+        (["--runs", "-1"], "--runs"),
+        (["--starts", "0"], "--starts"),
+        (["--repeats", "0"], "--repeats"),
+        (["--eval-cap", "0"], "--eval-cap"),
+        (["--workers", "0"], "--workers"),
+        (["--episodes", "abc"], "--episodes"),
+        (["--episodes", "1000", "--eval-every", "300"], "--eval-every 300 does not divide --episodes 1000"),
+        (["--seed", "-1"], "--seed"),
+        (["--backend", "dask"], "--backend"),
+        (["--no-such-option"], "--no-such-option"),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else None,
+)
+def test_bad_input_is_one_error_line_exit_2_and_nothing_written(tmp_path, capsys, extra, needle):
+    out = tmp_path / "out"
+    assert bench("reproduce", *SMALL, "--out", out, *extra) == 2
+    captured = capsys.readouterr()
+    assert needle in one_error_line(captured.err)
+    assert captured.out == ""
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("values, needle", [("0,x", "--initial-q"), ("0,inf", "--initial-q"), ("nan", "--initial-q")])
+def test_bad_initial_q_is_refused_before_anything_runs(tmp_path, capsys, values, needle):
+    out = tmp_path / "out"
+    assert bench("sensitivity", *SMALL, "--methods", "manual", "--initial-q", values, "--out", out) == 2
+    assert needle in one_error_line(capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_no_command_is_an_error(capsys):
+    assert bench(quiet=False) == 2
+    assert "command" in one_error_line(capsys.readouterr().err)
+
+
+def test_out_that_cannot_be_created_under_a_file(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("not a directory\n")
+    out = afile / "out"
+    assert bench("reproduce", *SMALL, "--methods", "manual", "--out", out) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert f"--out {out}" in line and "not writable" in line
+    assert afile.read_text() == "not a directory\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_out_that_is_a_file(tmp_path, capsys):
+    out = tmp_path / "results"
+    out.write_text("x")
+    assert bench("reproduce", *SMALL, "--methods", "manual", "--out", out) == 2
+    assert "not writable" in one_error_line(capsys.readouterr().err)
+    assert out.read_text() == "x"
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() == 0,
+                    reason="root writes into read-only directories")
+def test_out_inside_a_read_only_directory(tmp_path, capsys):
+    parent = tmp_path / "readonly"
+    parent.mkdir()
+    parent.chmod(0o500)
+    try:
+        out = parent / "out"
+        assert bench("reproduce", *SMALL, "--methods", "manual", "--out", out) == 2
+        assert "not writable" in one_error_line(capsys.readouterr().err)
+        assert list(parent.iterdir()) == []
+    finally:
+        parent.chmod(0o700)
+
+
+def test_ray_backend_without_ray(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    out = tmp_path / "out"
+    assert bench("reproduce", *SMALL, "--backend", "ray", "--out", out) == 2
+    assert "needs Ray" in one_error_line(capsys.readouterr().err)
+    assert not out.exists()
+
+
+def _closed_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ray_backend_with_an_unreachable_address(tmp_path, capsys):
+    ray = pytest.importorskip("ray")
+    if ray.is_initialized():
+        pytest.skip("Ray is already initialized in this process")
+    out = tmp_path / "out"
+    address = f"127.0.0.1:{_closed_port()}"
+    assert bench("reproduce", *SMALL, "--backend", "ray", "--ray-address", address, "--out", out) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert f"--ray-address {address}: cannot connect to Ray" in line
+    assert not out.exists()
+    assert not ray.is_initialized()
+
+
+def test_ray_init_failure_is_reported_in_one_line(tmp_path, capsys, monkeypatch):
+    ray = pytest.importorskip("ray")
+    if ray.is_initialized():
+        pytest.skip("Ray is already initialized in this process")
+
+    def refuse(*args, **kwargs):
+        raise ConnectionError("Could not find any running Ray instance.")
+
+    monkeypatch.setattr(ray, "init", refuse)
+    out = tmp_path / "out"
+    assert bench("reproduce", *SMALL, "--backend", "ray", "--ray-address", "auto", "--out", out) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert "--ray-address auto: cannot connect to Ray (ConnectionError: Could not find any running Ray" in line
+    assert not out.exists()
+
+
+# -- the console script ----------------------------------------------------------------------------------------
+
+
+def _console_script():
+    script = Path(sys.executable).parent / "pursuit-bench"
+    if not script.exists():
+        pytest.skip(f"no console script at {script}")
+    return script
+
+
+@pytest.mark.parametrize("command, option", [("reproduce", "--ray-address"), ("sensitivity", "--initial-q")])
+def test_console_script_help(command, option):
+    done = subprocess.run([_console_script(), command, "--help"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    for text in ("--episodes", "--runs", "--eval-every", "--starts", "--repeats", "--methods", "--seed", "--out",
+                 "--workers", "--backend", "--quiet", option):
+        assert text in done.stdout
+
+
+def test_console_script_bad_input_has_exactly_one_stderr_line(tmp_path):
+    out = tmp_path / "out"
+    done = subprocess.run([_console_script(), "reproduce", "--episodes", "0", "--out", out],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "--episodes" in one_error_line(done.stderr)
+    assert done.stdout == ""
+    assert not out.exists()
+
+
+# -- sensitivity -----------------------------------------------------------------------------------------------
+
+
+def test_sensitivity_writes_one_row_per_initial_q_and_one_directory_per_setting(tmp_path, baseline_dir):
+    out = tmp_path / "sens"
+    assert bench("sensitivity", *SMALL, "--methods", "sparse", "--initial-q", "0,-5", "--out", out) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["initial_q=-5", "initial_q=0", "sensitivity.md"]
+    finals = {}
+    for q, name in ((0.0, "initial_q=0"), (-5.0, "initial_q=-5")):
+        setting = out / name
+        for report_file in REPORT_FILES:
+            assert (setting / report_file).is_file()
+        assert sorted(p.name for p in (setting / "runs").iterdir()) == [f"sparse-{r}.npz" for r in range(RUNS)]
+        protocol = json.loads((setting / "protocol.json").read_text())
+        assert protocol["initial_q"] == q and protocol["methods"] == ["sparse"]
+        finals[name] = _summary(setting)["methods"]["sparse"]["final_capture_time"]
+    assert (out / "sensitivity.md").read_text().splitlines() == [
+        "| initial Q | Sparse Tabular |",
+        "|---|---|",
+        f"| 0 | {finals['initial_q=0']:.2f} |",
+        f"| -5 | {finals['initial_q=-5']:.2f} |",
+    ]
+    # initial Q 0 is the default protocol: the same curves as the baseline's sparse runs.
+    assert curve_lines(out / "initial_q=0") == curve_lines(baseline_dir, {"sparse"})
+    assert curve_lines(out / "initial_q=-5") != curve_lines(out / "initial_q=0")
