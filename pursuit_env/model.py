@@ -41,7 +41,7 @@ class CompiledModel(NamedTuple):
     start_state: Callable
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reset(state, rng, data):
     """``state = [prey, predator_0, predator_1]`` cells of a uniformly random start."""
     neighbors = data[0]
@@ -51,7 +51,7 @@ def reset(state, rng, data):
     state[2] = p1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step(state, actions, rng, data, rewards_out):
     neighbors, grid_size, stay_probability, outcome_rewards = data[:4]
     event, failed, prey, p0, p1 = rules.step(
@@ -65,7 +65,7 @@ def step(state, actions, rng, data, rewards_out):
     return event == rules.CAPTURE
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def index(state, data):
     # rules.state_index, with the relative cells looked up in data[4] (no integer division).
     relative = data[4]

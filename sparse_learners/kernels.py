@@ -32,7 +32,7 @@ SHARE_EQUAL, SHARE_REWARD, SHARE_Q = 0, 1, 2
 SHARE_SCHEMES = {"equal": SHARE_EQUAL, "reward": SHARE_REWARD, "q": SHARE_Q}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _row_max(table, r, n):
     """``max(table[r, :n])``."""
     best = table[r, 0]
@@ -42,7 +42,7 @@ def _row_max(table, r, n):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _greedy(table, r, n, u):
     """The ``int(u * k)``-th of the ``k`` maximal entries of ``table[r, :n]`` (uniform tie-breaking)."""
     best = _row_max(table, r, n)
@@ -59,7 +59,7 @@ def _greedy(table, r, n, u):
     return n - 1  # unreachable
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def choose(table, r, n, u, mode, temperature, epsilon, scratch):
     """One action in ``0 .. n - 1`` from values ``table[r, :n]`` with one uniform ``u``.
 
@@ -90,7 +90,7 @@ def choose(table, r, n, u, mode, temperature, epsilon, scratch):
     return _greedy(table, r, n, u)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def joint_index(actions, n_actions):
     """Row-major index of the joint action ``actions`` (``a_0`` slowest)."""
     index = 0
@@ -99,7 +99,7 @@ def joint_index(actions, n_actions):
     return index
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def select(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, uniforms, mode, temperature, epsilon,
            actions_out, scratch):
     """Write each agent's action for a situation into ``actions_out`` (int64 ``(n_agents,)``).
@@ -120,7 +120,7 @@ def select(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, unifo
                                     temperature, epsilon, scratch)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def shares(scheme, rewards, taken_values, out, offset, n):
     """Each agent's share of the joint value backed up by Eq. 6, into ``out[offset : offset + n]``.
 
@@ -142,7 +142,7 @@ def shares(scheme, rewards, taken_values, out, offset, n):
         out[offset + i] = 1.0 / n if total == 0.0 else out[offset + i] / total
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, actions, rewards, global_reward,
            next_coordinated, next_joint_row, next_ind_rows, terminated, alpha, gamma, share_scheme, scratch):
     """One Q-learning update of the values held for ``(situation, actions)``; section 3's four cases.
