@@ -8,6 +8,7 @@ only, so a run's result does not depend on which worker runs it or in which orde
 """
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -15,12 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from pursuit_env import PredatorPreyEnv, close_to_coordinate, rules
+from pursuit_env.exact import joint_action_table, transition_model
 from pursuit_env.policies import manual_policy_table
-from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners
+from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners, planning
 
-METHODS = ("IL", "MDP", "sparse", "manual")
+METHODS = ("IL", "MDP", "sparse", "manual", "optimal")
+FIXED_POLICIES = ("manual", "optimal")  # evaluated once, at episode 0: they do not learn
 # Stable per-method seed keys: a run's seeds do not change when --methods changes.
-_METHOD_KEYS = {"IL": 1, "MDP": 2, "sparse": 3, "manual": 4}
+_METHOD_KEYS = {"IL": 1, "MDP": 2, "sparse": 3, "manual": 4, "optimal": 5}
 
 
 @dataclass(frozen=True)
@@ -38,7 +41,7 @@ class Protocol:
     repeats: int = 5
     """Greedy episodes from each start per evaluation."""
     methods: tuple = METHODS
-    """Methods to run, among IL, MDP, sparse, manual."""
+    """Methods to run, among IL, MDP, sparse, manual, optimal."""
     seed: int = 0
     """Root seed of the starts and of every run."""
     eval_cap: int = 1_000
@@ -86,8 +89,26 @@ def start_positions(protocol):
     return starts
 
 
+@functools.lru_cache(maxsize=1)
+def optimal_solution():
+    """``(model, policy)``: the exact model of the default game and its fewest-steps policy (once per process)."""
+    model = transition_model(PredatorPreyEnv())
+    return model, planning.min_steps_policy(model).policy
+
+
+def exact_capture_time(protocol):
+    """The optimal policy's exact expected capture time from the protocol's fixed starts."""
+    model, policy = optimal_solution()
+    env = PredatorPreyEnv()
+    indices = []
+    for start in start_positions(protocol):
+        env.reset(options=start)
+        indices.append(env.state_index(env.state()))
+    return planning.expected_steps(model, policy, starts=indices)
+
+
 def make_learner(method, env, protocol, seed):
-    """The method's learner (the manual policy as fixed joint actions) with the paper's hyperparameters."""
+    """The method's learner (the fixed policies as fixed joint actions) with the paper's hyperparameters."""
     common = dict(seed=seed, initial_q=protocol.initial_q)
     if method == "IL":
         return IndependentLearners(env, **common)
@@ -96,6 +117,9 @@ def make_learner(method, env, protocol, seed):
     if method == "sparse":
         d = protocol.coordination_distance
         return SparseTabularLearners(env, coordinated=lambda s: close_to_coordinate(s, distance=d), **common)
+    if method == "optimal":
+        model, policy = optimal_solution()
+        return MDPLearners.from_joint_actions(env, joint_action_table(model, policy), **common)
     return MDPLearners.from_joint_actions(env, manual_policy_table(env), **common)
 
 
@@ -105,7 +129,7 @@ def run(protocol, method, run_index):
     Returns ``{"method", "run", "episode": int64 (n_evals,), "capture_time": float64
     (n_evals,) mean evaluation episode length in steps (capped episodes count as
     eval_cap), "capped": int64 (n_evals,) capped episodes, "n_values", "wall_time_s"}``.
-    The manual policy does not learn: it is evaluated once, at episode 0.
+    The fixed policies (manual, optimal) do not learn: they are evaluated once, at episode 0.
     """
     began = time.perf_counter()
     seeds = np.random.SeedSequence(protocol.seed, spawn_key=(_METHOD_KEYS[method], run_index))
@@ -113,7 +137,7 @@ def run(protocol, method, run_index):
     env = PredatorPreyEnv()
     learner = make_learner(method, env, protocol, learner_seed)
     starts = start_positions(protocol)
-    points = protocol.eval_episodes if method != "manual" else protocol.eval_episodes[:1]
+    points = protocol.eval_episodes if method not in FIXED_POLICIES else protocol.eval_episodes[:1]
     capture_time = np.zeros(len(points))
     capped = np.zeros(len(points), dtype=np.int64)
     for k, episode in enumerate(points):

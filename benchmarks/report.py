@@ -8,14 +8,16 @@ from importlib import metadata
 
 import numpy as np
 
+from benchmarks.protocol import FIXED_POLICIES, exact_capture_time
 from benchmarks.runner import write_atomic
 
 # Kok & Vlassis, Table 1 (capture time after 200,000 episodes) and the text of section 4.
 PAPER_TABLE1 = {"IL": 16.08, "manual": 14.44, "sparse": 12.70, "MDP": 13.92}
 PAPER_MDP_450K = 12.34
 PAPER_SPARSE_CONVERGED_EPISODE = 60_000
-LABELS = {"IL": "Independent learners", "manual": "Manual policy", "sparse": "Sparse Tabular", "MDP": "MDP Learners"}
-COLORS = {"IL": "tab:orange", "manual": "tab:gray", "sparse": "tab:blue", "MDP": "tab:green"}
+LABELS = {"IL": "Independent learners", "manual": "Manual policy", "sparse": "Sparse Tabular", "MDP": "MDP Learners",
+          "optimal": "Optimal policy"}
+COLORS = {"IL": "tab:orange", "manual": "tab:gray", "sparse": "tab:blue", "MDP": "tab:green", "optimal": "black"}
 BOOTSTRAP_RESAMPLES = 10_000
 
 
@@ -51,12 +53,14 @@ def summarize(protocol, results, wall_time_s):
         methods[method] = {
             "final_capture_time": float(final.mean()),
             "ci95": [float(low), float(high)],
-            "n_values": None if method == "manual" else runs[0]["n_values"],
+            "n_values": None if method in FIXED_POLICIES else runs[0]["n_values"],
             "converged_episode": converged_episode(episodes, curves.mean(axis=0)) if len(episodes) > 1 else 0,
             "capped_episodes": int(sum(int(r["capped"].sum()) for r in runs)),
             "capped_final_evaluation": int(sum(int(r["capped"][-1]) for r in runs)),
             "paper_capture_time": PAPER_TABLE1.get(method) if protocol.episodes == 200_000 else None,
         }
+        if method == "optimal":
+            methods[method]["exact_capture_time"] = exact_capture_time(protocol)
     return {
         "protocol": protocol.as_dict(),
         "versions": _versions(),
@@ -99,6 +103,8 @@ def table_md(summary):
     for method, m in summary["methods"].items():
         paper = f"{m['paper_capture_time']:.2f}" if m["paper_capture_time"] is not None else "-"
         n_values = f"{m['n_values']:,}" if m["n_values"] is not None else "-"
+        if "exact_capture_time" in m:
+            paper = f"- (exact: {m['exact_capture_time']:.2f})"
         lines.append(
             f"| {LABELS[method]} | {paper} | {m['final_capture_time']:.2f} | [{m['ci95'][0]:.2f}, {m['ci95'][1]:.2f}] "
             f"| {n_values} | {m['converged_episode']:,} | {m['capped_final_evaluation']} / {m['capped_episodes']} |"
@@ -119,15 +125,16 @@ def figure3_png(protocol, results):
         runs = [r for r in results if r["method"] == method]
         curves = np.array([r["capture_time"] for r in runs])
         mean = curves.mean(axis=0)
-        if method == "manual":
-            axes.axhline(mean[-1], color=COLORS[method], linestyle="--", label=f"{LABELS[method]} ({mean[-1]:.2f})")
+        if method in FIXED_POLICIES:
+            style = "--" if method == "manual" else ":"
+            axes.axhline(mean[-1], color=COLORS[method], linestyle=style, label=f"{LABELS[method]} ({mean[-1]:.2f})")
             continue
         episodes = runs[0]["episode"]
         low, high = bootstrap_ci(curves, seed=protocol.seed)
         axes.plot(episodes, mean, color=COLORS[method], linewidth=1.2, label=f"{LABELS[method]} ({mean[-1]:.2f})")
         axes.fill_between(episodes, low, high, color=COLORS[method], alpha=0.25, linewidth=0)
         top = max(top, float(mean[-1]))
-    axes.set_ylim(8, max(30.0, 1.8 * top))
+    axes.set_ylim(5, max(30.0, 1.8 * top))
     axes.set_xlim(0, protocol.episodes)
     axes.set_xlabel("episode")
     axes.set_ylabel("capture time (steps)")

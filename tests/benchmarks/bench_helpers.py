@@ -12,7 +12,7 @@ from benchmarks.cli import main
 EPISODES, EVAL_EVERY, RUNS, STARTS, REPEATS = 200, 100, 2, 5, 2
 SMALL = ("--episodes", str(EPISODES), "--eval-every", str(EVAL_EVERY), "--runs", str(RUNS),
          "--starts", str(STARTS), "--repeats", str(REPEATS))
-ALL_METHODS = ("IL", "MDP", "sparse", "manual")
+ALL_METHODS = ("IL", "MDP", "sparse", "manual", "optimal")
 REPORT_FILES = ("curves.csv", "summary.json", "table.md", "figure3.png")
 CSV_HEADER = ["method", "run", "episode", "capture_time", "capped"]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -28,13 +28,13 @@ from bench_helpers import (
 from benchmarks import report
 from benchmarks.protocol import Protocol
 
-N_VALUES = {"IL": 97_020, "MDP": 242_550, "sparse": 115_740, "manual": None}
+N_VALUES = {"IL": 97_020, "MDP": 242_550, "sparse": 115_740, "manual": None, "optimal": None}
 EVAL_CAP = Protocol().eval_cap
 SMALL_PROTOCOL = Protocol(episodes=EPISODES, eval_every=EVAL_EVERY, runs=RUNS, starts=STARTS, repeats=REPEATS)
 
 
 def _evaluation_episodes(method):
-    return [0] if method == "manual" else list(range(0, EPISODES + 1, EVAL_EVERY))
+    return [0] if method in ("manual", "optimal") else list(range(0, EPISODES + 1, EVAL_EVERY))
 
 
 def _summary(out):
@@ -128,7 +128,10 @@ def test_table_md_has_the_paper_column_beside_ours(baseline_dir):
     assert [row[0] for row in rows] == [report.LABELS[m] for m in ALL_METHODS]
     for method, row in zip(ALL_METHODS, rows):
         m = summary["methods"][method]
-        assert row[1] == "-"  # the paper's numbers are for 200,000 episodes only
+        if method == "optimal":  # beside ours: its exact expectation from the same starts
+            assert row[1] == f"- (exact: {m['exact_capture_time']:.2f})"
+        else:
+            assert row[1] == "-"  # the paper's numbers are for 200,000 episodes only
         assert row[2] == f"{m['final_capture_time']:.2f}"
         assert row[3] == f"[{m['ci95'][0]:.2f}, {m['ci95'][1]:.2f}]"
         assert row[4] == (f"{N_VALUES[method]:,}" if N_VALUES[method] else "-")
@@ -140,7 +143,7 @@ def _synthetic_results(protocol, finals):
     """Runs whose curves fall linearly from 30 to ``finals[method][run]``."""
     results = []
     for method in protocol.methods:
-        episodes = protocol.eval_episodes if method != "manual" else protocol.eval_episodes[:1]
+        episodes = protocol.eval_episodes if method not in ("manual", "optimal") else protocol.eval_episodes[:1]
         for run, final in enumerate(finals[method]):
             results.append({
                 "method": method, "run": run, "episode": episodes,
@@ -153,12 +156,12 @@ def _synthetic_results(protocol, finals):
 
 @pytest.mark.parametrize("episodes, shown", [(200_000, True), (400_000, False), (200, False)])
 def test_paper_numbers_appear_only_for_the_papers_200000_episodes(episodes, shown):
-    protocol = Protocol(episodes=episodes, eval_every=episodes // 2, runs=2)
+    protocol = Protocol(episodes=episodes, eval_every=episodes // 2, runs=2, methods=("IL", "MDP", "sparse", "manual"))
     finals = {"IL": [16.0, 17.0], "MDP": [14.0, 14.0], "sparse": [12.0, 14.0], "manual": [14.5, 14.5]}
     summary = report.summarize(protocol, _synthetic_results(protocol, finals), 1.234)
     rows = {row[0]: row for row in _table_rows(report.table_md(summary))}
     paper = {"IL": "16.08", "MDP": "13.92", "sparse": "12.70", "manual": "14.44"}
-    for method in ALL_METHODS:
+    for method in protocol.methods:
         assert summary["methods"][method]["paper_capture_time"] == (report.PAPER_TABLE1[method] if shown else None)
         assert rows[report.LABELS[method]][1] == (paper[method] if shown else "-")
     # Hand-computed: curves 30 -> final at episodes 0, e/2, e; final level = mean of the finals.
@@ -171,6 +174,21 @@ def test_paper_numbers_appear_only_for_the_papers_200000_episodes(episodes, show
     assert summary["methods"]["manual"]["n_values"] is None
     assert summary["wall_time_s"] == 1.23
     assert rows["Sparse Tabular"][2:4] == ["13.00", "[12.00, 14.00]"]
+
+
+def test_optimal_exact_capture_time_is_the_planner_expectation_over_the_starts(baseline_dir):
+    from pursuit_env import PredatorPreyEnv
+    from benchmarks.protocol import optimal_solution, start_positions
+    from sparse_learners import planning
+
+    model, policy = optimal_solution()
+    env = PredatorPreyEnv()
+    indices = []
+    for start in start_positions(SMALL_PROTOCOL):
+        env.reset(options=start)
+        indices.append(env.state_index(env.state()))
+    optimal = _summary(baseline_dir)["methods"]["optimal"]
+    assert optimal["exact_capture_time"] == planning.expected_steps(model, policy, starts=indices)
 
 
 def test_figure3_png_is_a_valid_png(baseline_dir):
