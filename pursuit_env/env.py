@@ -121,6 +121,7 @@ class PredatorPreyEnv(ParallelEnv):
         # _outcomes[event][failed + 1] = (r_0, r_1, r_0 + r_1, event name): rules.local_reward
         # evaluated once for every outcome of rules.step, so a step only looks it up.
         values = (self.capture_reward, self.collision_reward, self.failed_capture_reward, self.step_reward)
+        self._reward_values = values
         self._outcomes = []
         for event, name in enumerate(rules.EVENT_NAMES):
             row = []
@@ -148,6 +149,7 @@ class PredatorPreyEnv(ParallelEnv):
         self._cells = None  # (prey, predator_0, predator_1) cells once reset
         self._cycles = 0
         self._window = None
+        self._model_cache = None
 
     # -- spaces (the same objects every call, as the PettingZoo API test requires) --
     def observation_space(self, agent):
@@ -245,10 +247,17 @@ class PredatorPreyEnv(ParallelEnv):
         return _relative_positions(r0, r1, self.grid_size)
 
     def compiled_model(self):
-        """The game as a compiled model for ``sparse_learners``' engine (see :mod:`pursuit_env.model`)."""
+        """The game as a compiled model for ``sparse_learners``' engine (see :mod:`pursuit_env.model`).
+
+        Built once per set of parameters (its tables take milliseconds; learners ask for it
+        on every ``learn`` and ``evaluate`` call).
+        """
         from pursuit_env.model import compiled_model
 
-        return compiled_model(self)
+        key = (self.grid_size, self.prey_stay_probability, self.max_cycles, self._reward_values)
+        if self._model_cache is None or self._model_cache[0] != key:
+            self._model_cache = (key, compiled_model(self))
+        return self._model_cache[1]
 
     @property
     def positions(self):

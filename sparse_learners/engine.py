@@ -13,6 +13,8 @@ draw the same random numbers in the same order, so from the same seeds both prod
 same tables, bit for bit.
 """
 
+import functools
+
 import numpy as np
 from numba import njit
 
@@ -24,73 +26,83 @@ def _scratch_size(joint_q, n_actions):
     return max(joint_q.shape[1], np.max(n_actions), 3 * len(n_actions))
 
 
-# Not cached: numba cannot cache a function whose arguments are other compiled functions,
-# so each process compiles it once (a few seconds); nogil lets threads run it in parallel.
-@njit(nogil=True)
-def run_episodes(reset, step, index, data, state_size, starts, n_episodes, max_steps, env_rng, rng,
-                 joint_q, ind_flat, n_actions, coordinated_of, row_of, mode, temperature, epsilon,
-                 learn, alpha, gamma, share_scheme, out_steps, out_returns, out_terminated):
-    """Run ``n_episodes`` episodes; learn from them if ``learn``.
+@functools.lru_cache(maxsize=None)
+def episode_runner(reset, step, index):
+    """The compiled episode loop for one model's ``reset``, ``step`` and ``index`` functions.
 
-    Episode ``k`` starts from ``starts[k % len(starts)]`` (int64 ``(n_starts, state_size)``)
-    or, when ``starts`` has no rows, from ``reset``. ``env_rng`` drives the game, ``rng``
-    the agents (one uniform per agent per decision). ``joint_q`` and ``ind_flat`` are
-    the tables in the kernels' layout (:mod:`sparse_learners.kernels`). ``coordinated_of`` / ``row_of``
-    (``(n_states,)``) map a state index to its situation. Episodes end on termination
-    or after ``max_steps`` steps (truncation: the last update bootstraps). Per-episode
-    steps, global return and termination go to ``out_*`` (length ``n_episodes``).
+    The loop refers to the model's functions as constants rather than taking them as
+    arguments, so numba inlines them into it. It is compiled once per model and process
+    (a few seconds; a loop specialised on other compiled functions cannot be cached on
+    disk); ``nogil`` lets threads run it in parallel.
     """
-    n_agents = len(n_actions)
-    state = np.empty(state_size, np.int64)
-    actions = np.empty(n_agents, np.int64)
-    rewards = np.empty(n_agents)
-    uniforms = np.empty(n_agents)
-    ind_rows = np.empty(n_agents, np.int64)
-    next_ind_rows = np.empty(n_agents, np.int64)
-    scratch = np.empty(_scratch_size(joint_q, n_actions))
-    for episode in range(n_episodes):
-        if starts.shape[0] > 0:
-            state[:] = starts[episode % starts.shape[0]]
-        else:
-            reset(state, env_rng, data)
-        s = index(state, data)
-        coordinated = coordinated_of[s]
-        for i in range(n_agents):
-            ind_rows[i] = row_of[s]
-        steps = 0
-        episode_return = 0.0
-        terminated = False
-        while True:
-            for i in range(n_agents):
-                uniforms[i] = rng.random()
-            kernels.select(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, uniforms, mode,
-                           temperature, epsilon, actions, scratch)
-            terminated = step(state, actions, env_rng, data, rewards)
-            steps += 1
-            global_reward = 0.0
-            for i in range(n_agents):
-                global_reward += rewards[i]
-            episode_return += global_reward
-            if terminated:
-                # Terminal: nothing to bootstrap from (the next situation is not looked up:
-                # a captured configuration is not one of the model's states).
-                if learn:
-                    kernels.update(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
-                                   global_reward, False, 0, ind_rows, True, alpha, gamma, share_scheme, scratch)
-                break
-            s_next = index(state, data)
-            for i in range(n_agents):
-                next_ind_rows[i] = row_of[s_next]
-            if learn:
-                kernels.update(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
-                               global_reward, coordinated_of[s_next], row_of[s_next], next_ind_rows, False,
-                               alpha, gamma, share_scheme, scratch)
-            if steps >= max_steps:
-                break
-            s = s_next
+
+    @njit(nogil=True)
+    def run_episodes(data, state_size, starts, n_episodes, max_steps, env_rng, rng,
+                     joint_q, ind_flat, n_actions, coordinated_of, row_of, mode, temperature, epsilon,
+                     learn, alpha, gamma, share_scheme, out_steps, out_returns, out_terminated):
+        """Run ``n_episodes`` episodes; learn from them if ``learn``.
+
+        Episode ``k`` starts from ``starts[k % len(starts)]`` (int64 ``(n_starts, state_size)``)
+        or, when ``starts`` has no rows, from ``reset``. ``env_rng`` drives the game, ``rng``
+        the agents (one uniform per agent per decision). ``joint_q`` and ``ind_flat`` are
+        the tables in the kernels' layout (:mod:`sparse_learners.kernels`). ``coordinated_of`` / ``row_of``
+        (``(n_states,)``) map a state index to its situation. Episodes end on termination
+        or after ``max_steps`` steps (truncation: the last update bootstraps). Per-episode
+        steps, global return and termination go to ``out_*`` (length ``n_episodes``).
+        """
+        n_agents = len(n_actions)
+        state = np.empty(state_size, np.int64)
+        actions = np.empty(n_agents, np.int64)
+        rewards = np.empty(n_agents)
+        uniforms = np.empty(n_agents)
+        ind_rows = np.empty(n_agents, np.int64)
+        next_ind_rows = np.empty(n_agents, np.int64)
+        scratch = np.empty(_scratch_size(joint_q, n_actions))
+        for episode in range(n_episodes):
+            if starts.shape[0] > 0:
+                state[:] = starts[episode % starts.shape[0]]
+            else:
+                reset(state, env_rng, data)
+            s = index(state, data)
             coordinated = coordinated_of[s]
             for i in range(n_agents):
-                ind_rows[i] = next_ind_rows[i]
-        out_steps[episode] = steps
-        out_returns[episode] = episode_return
-        out_terminated[episode] = terminated
+                ind_rows[i] = row_of[s]
+            steps = 0
+            episode_return = 0.0
+            terminated = False
+            while True:
+                for i in range(n_agents):
+                    uniforms[i] = rng.random()
+                kernels.select(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, uniforms, mode,
+                               temperature, epsilon, actions, scratch)
+                terminated = step(state, actions, env_rng, data, rewards)
+                steps += 1
+                global_reward = 0.0
+                for i in range(n_agents):
+                    global_reward += rewards[i]
+                episode_return += global_reward
+                if terminated:
+                    # Terminal: nothing to bootstrap from (the next situation is not looked up:
+                    # a captured configuration is not one of the model's states).
+                    if learn:
+                        kernels.update(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
+                                       global_reward, False, 0, ind_rows, True, alpha, gamma, share_scheme, scratch)
+                    break
+                s_next = index(state, data)
+                for i in range(n_agents):
+                    next_ind_rows[i] = row_of[s_next]
+                if learn:
+                    kernels.update(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
+                                   global_reward, coordinated_of[s_next], row_of[s_next], next_ind_rows, False,
+                                   alpha, gamma, share_scheme, scratch)
+                if steps >= max_steps:
+                    break
+                s = s_next
+                coordinated = coordinated_of[s]
+                for i in range(n_agents):
+                    ind_rows[i] = next_ind_rows[i]
+            out_steps[episode] = steps
+            out_returns[episode] = episode_return
+            out_terminated[episode] = terminated
+
+    return run_episodes

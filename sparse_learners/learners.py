@@ -15,6 +15,7 @@ exactly; otherwise rows are added as states are visited. If it also offers
 in the compiled engine.
 """
 
+import copy
 import json
 import math
 import zipfile
@@ -146,7 +147,8 @@ class TabularLearners:
     # Copies and pickles must keep _ind_flat a view of _ind_q (copying both would detach them).
     def __getstate__(self):
         state = self.__dict__.copy()
-        state.pop("_ind_flat", None)
+        state.pop("_ind_flat", None)  # a view: rebuilt by __setstate__
+        state.pop("_start_cache", None)  # holds the env's compiled model; rebuilt on demand
         return state
 
     def __setstate__(self, state):
@@ -311,9 +313,7 @@ class TabularLearners:
         model = self._model(env, backend)
         if model is not None:
             cap = model.max_steps if max_steps is None else min(max_steps, model.max_steps)
-            start_states = None
-            if starts is not None:
-                start_states = np.repeat(np.array([model.start_state(s) for s in starts], dtype=np.int64), repeats, axis=0)
+            start_states = None if starts is None else np.repeat(self._start_states(model, starts), repeats, axis=0)
             self._run_engine(model, n_episodes, stats, learn=False, env_rng=np.random.default_rng(env_seed),
                              rng=tie_rng, starts=start_states, max_steps=cap)
         else:
@@ -325,6 +325,15 @@ class TabularLearners:
         stats["terminated_fraction"] = float(stats["terminated"].mean())
         stats["mean_return"] = float(stats["returns"].mean())
         return stats
+
+    def _start_states(self, model, starts):
+        """``model.start_state`` of each start, remembered for the next call with equal starts
+        (a protocol evaluates the same starts hundreds of times)."""
+        cached = getattr(self, "_start_cache", None)
+        if cached is None or cached[0] is not model or cached[1] != starts:
+            states = np.array([model.start_state(s) for s in starts], dtype=np.int64)
+            self._start_cache = cached = (model, copy.deepcopy(starts), states)
+        return cached[2]
 
     def _model(self, env, backend):
         if backend not in ("auto", "compiled", "python"):
@@ -345,7 +354,8 @@ class TabularLearners:
         mode = _EXPLORATION[self.exploration] if learn else kernels.GREEDY
         if starts is None:
             starts = np.empty((0, model.state_size), dtype=np.int64)
-        engine.run_episodes(model.reset, model.step, model.index, model.data, model.state_size, starts, n_episodes,
+        run_episodes = engine.episode_runner(model.reset, model.step, model.index)
+        run_episodes(model.data, model.state_size, starts, n_episodes,
                             max_steps, env_rng, rng, self._joint_q, self._ind_flat, self.n_actions,
                             self._index_coordinated, self._index_row, mode, self.temperature, self.epsilon, learn,
                             self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], stats["steps"],
