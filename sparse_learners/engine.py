@@ -38,14 +38,14 @@ def episode_runner(reset, step, index):
 
     @njit(nogil=True)
     def run_episodes(data, state_size, starts, n_episodes, max_steps, env_rng, rng,
-                     joint_q, ind_flat, n_actions, coordinated_of, row_of, mode, temperature, epsilon,
+                     joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated_of, row_of, mode, temperature, epsilon,
                      learn, alpha, gamma, share_scheme, out_steps, out_returns, out_terminated):
         """Run ``n_episodes`` episodes; learn from them if ``learn``.
 
         Episode ``k`` starts from ``starts[k % len(starts)]`` (int64 ``(n_starts, state_size)``)
         or, when ``starts`` has no rows, from ``reset``. ``env_rng`` drives the game, ``rng``
         the agents (one uniform per agent per decision). ``joint_q`` and ``ind_flat`` are
-        the tables in the kernels' layout (:mod:`sparse_learners.kernels`). ``coordinated_of`` / ``row_of``
+        the values tables in the kernels' layout, ``joint_w`` and ``ind_w`` their weights (:mod:`sparse_learners.kernels`). ``coordinated_of`` / ``row_of``
         (``(n_states,)``) map a state index to its situation. Episodes end on termination
         or after ``max_steps`` steps (truncation: the last update bootstraps). Per-episode
         steps, global return and termination go to ``out_*`` (length ``n_episodes``).
@@ -73,7 +73,7 @@ def episode_runner(reset, step, index):
             while True:
                 for i in range(n_agents):
                     uniforms[i] = rng.random()
-                kernels.select(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, uniforms, mode,
+                kernels.select(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows, uniforms, mode,
                                temperature, epsilon, actions, scratch)
                 terminated = step(state, actions, env_rng, data, rewards)
                 steps += 1
@@ -85,16 +85,16 @@ def episode_runner(reset, step, index):
                     # Terminal: nothing to bootstrap from (the next situation is not looked up:
                     # a captured configuration is not one of the model's states).
                     if learn:
-                        kernels.update(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
-                                       global_reward, False, 0, ind_rows, True, alpha, gamma, share_scheme, scratch)
+                        kernels.update(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
+                                       global_reward, False, 0, ind_rows, True, alpha, gamma, share_scheme, temperature, scratch)
                     break
                 s_next = index(state, data)
                 for i in range(n_agents):
                     next_ind_rows[i] = row_of[s_next]
                 if learn:
-                    kernels.update(joint_q, ind_flat, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
+                    kernels.update(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
                                    global_reward, coordinated_of[s_next], row_of[s_next], next_ind_rows, False,
-                                   alpha, gamma, share_scheme, scratch)
+                                   alpha, gamma, share_scheme, temperature, scratch)
                 if steps >= max_steps:
                     break
                 s = s_next

@@ -15,6 +15,11 @@ Table layout, shared by all three learners:
   ``i``'s values are ``ind_flat[row_i * n_agents + i]``; they index tables element by
   element and create no array views (views cost reference counting in the hot loop).
 
+Each values table has a *weights* twin of the same shape, ``w = exp(Q / T)`` entry by
+entry (:func:`boltzmann_weight`), kept up to date by :func:`update` and rebuilt by
+:func:`refresh_weights`; Boltzmann selection then needs no exponential, one per updated
+value instead of one per action and decision.
+
 A *situation* is ``(coordinated, joint_row, ind_rows)``: whether joint values are used,
 the row in ``joint_q`` if so, else each agent's row in ``ind_q`` (int64 ``(n_agents,)``).
 
@@ -60,22 +65,41 @@ def _greedy(table, r, n, u):
 
 
 @njit(cache=True, inline="always")
-def choose(table, r, n, u, mode, temperature, epsilon, scratch):
+def boltzmann_weight(value, temperature):
+    """``exp(value / T)``, the Boltzmann weight of a value (Eq. 7's numerator)."""
+    return math.exp(value / temperature)
+
+
+@njit(cache=True)
+def refresh_weights(values, weights, temperature):
+    """``weights[...] = exp(values / T)`` entry by entry (2-D tables)."""
+    for r in range(values.shape[0]):
+        for a in range(values.shape[1]):
+            weights[r, a] = boltzmann_weight(values[r, a], temperature)
+
+
+@njit(cache=True, inline="always")
+def choose(table, weights, r, n, u, mode, temperature, epsilon, scratch):
     """One action in ``0 .. n - 1`` from values ``table[r, :n]`` with one uniform ``u``.
 
-    Boltzmann (Eq. 7): ``P(a) = exp(Q_a / T) / sum_b exp(Q_b / T)``, computed as
-    ``exp((Q_a - max Q) / T)`` and inverted at ``u`` times the total. Greedy: a maximal
-    entry, ties broken uniformly. Epsilon-greedy: with probability ``epsilon`` a uniform
-    action (``u < epsilon``), else greedy with ``(u - epsilon) / (1 - epsilon)``.
-    ``scratch`` is a float64 buffer of length >= ``n``.
+    Boltzmann (Eq. 7): ``P(a) = exp(Q_a / T) / sum_b exp(Q_b / T)``, inverting the
+    cumulative weights ``weights[r, :n]`` at ``u`` times their total. Should the weights
+    overflow or all underflow (``|Q / T|`` beyond ~700), the same distribution is computed
+    afresh as ``exp((Q_a - max Q) / T)``. Greedy: a maximal entry, ties broken uniformly.
+    Epsilon-greedy: with probability ``epsilon`` a uniform action (``u < epsilon``), else
+    greedy with ``(u - epsilon) / (1 - epsilon)``. ``scratch``: float64, length >= ``n``.
     """
     if mode == BOLTZMANN:
-        best = _row_max(table, r, n)
         total = 0.0
         for a in range(n):
-            weight = math.exp((table[r, a] - best) / temperature)
-            scratch[a] = weight
-            total += weight
+            scratch[a] = weights[r, a]
+            total += scratch[a]
+        if not (0.0 < total < math.inf):
+            best = _row_max(table, r, n)
+            total = 0.0
+            for a in range(n):
+                scratch[a] = math.exp((table[r, a] - best) / temperature)
+                total += scratch[a]
         threshold = u * total
         acc = 0.0
         for a in range(n):
@@ -100,8 +124,8 @@ def joint_index(actions, n_actions):
 
 
 @njit(cache=True, inline="always")
-def select(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, uniforms, mode, temperature, epsilon,
-           actions_out, scratch):
+def select(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, joint_row, ind_rows, uniforms, mode,
+           temperature, epsilon, actions_out, scratch):
     """Write each agent's action for a situation into ``actions_out`` (int64 ``(n_agents,)``).
 
     Coordinated: one joint action from ``joint_q[joint_row]`` with ``uniforms[0]`` (the
@@ -110,13 +134,13 @@ def select(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, unifo
     """
     n_agents = len(n_actions)
     if coordinated:
-        a = choose(joint_q, joint_row, joint_q.shape[1], uniforms[0], mode, temperature, epsilon, scratch)
+        a = choose(joint_q, joint_w, joint_row, joint_q.shape[1], uniforms[0], mode, temperature, epsilon, scratch)
         for i in range(n_agents - 1, -1, -1):
             actions_out[i] = a % n_actions[i]
             a //= n_actions[i]
     else:
         for i in range(n_agents):
-            actions_out[i] = choose(ind_flat, ind_rows[i] * n_agents + i, n_actions[i], uniforms[i], mode,
+            actions_out[i] = choose(ind_flat, ind_w, ind_rows[i] * n_agents + i, n_actions[i], uniforms[i], mode,
                                     temperature, epsilon, scratch)
 
 
@@ -143,8 +167,9 @@ def shares(scheme, rewards, taken_values, out, offset, n):
 
 
 @njit(cache=True, inline="always")
-def update(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, actions, rewards, global_reward,
-           next_coordinated, next_joint_row, next_ind_rows, terminated, alpha, gamma, share_scheme, scratch):
+def update(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, joint_row, ind_rows, actions, rewards,
+           global_reward, next_coordinated, next_joint_row, next_ind_rows, terminated, alpha, gamma, share_scheme,
+           temperature, scratch):
     """One Q-learning update of the values held for ``(situation, actions)``; section 3's four cases.
 
     With ``Q := (1 - alpha) Q + alpha [target]``:
@@ -157,6 +182,7 @@ def update(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, actio
 
     ``R`` is ``global_reward``, ``r_i`` = ``rewards[i]`` (float64 ``(n_agents,)``). A
     terminated transition backs up no future value (``target = R`` or ``r_i``).
+    The weights twins of the changed values are updated (``temperature``).
     ``scratch`` is a float64 buffer of length >= ``3 * n_agents``.
     """
     n_agents = len(n_actions)
@@ -172,6 +198,7 @@ def update(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, actio
                 target += gamma * future
         a = joint_index(actions, n_actions)
         joint_q[joint_row, a] = (1.0 - alpha) * joint_q[joint_row, a] + alpha * target
+        joint_w[joint_row, a] = boltzmann_weight(joint_q[joint_row, a], temperature)
         return
     # Every agent's target is computed before any value changes (Eq. 6's Q-proportional
     # shares read the values of the actions just taken). scratch holds
@@ -191,3 +218,4 @@ def update(joint_q, ind_flat, n_actions, coordinated, joint_row, ind_rows, actio
     for i in range(n_agents):
         r = ind_rows[i] * n_agents + i
         ind_flat[r, actions[i]] = (1.0 - alpha) * ind_flat[r, actions[i]] + alpha * scratch[i]
+        ind_w[r, actions[i]] = boltzmann_weight(ind_flat[r, actions[i]], temperature)

@@ -61,7 +61,7 @@ class TabularLearners:
             raise ValueError(f"shares must be one of {sorted(kernels.SHARE_SCHEMES)}, got {shares!r}")
         if not callable(coordinated):
             raise TypeError(f"coordinated must be a callable predicate on the global state, got {coordinated!r}")
-        self.alpha, self.gamma, self.temperature = float(alpha), float(gamma), float(temperature)
+        self.alpha, self.gamma, self._temperature = float(alpha), float(gamma), float(temperature)
         self.initial_q, self.epsilon = float(initial_q), float(epsilon)
         self.exploration, self.shares = exploration, shares
         self.coordinated = coordinated
@@ -94,6 +94,11 @@ class TabularLearners:
             self._enumerate_states(base)
         self._allocate(self._n_joint_rows, self._n_ind_rows)
         self._scratch = np.empty(max(self._n_joint_actions, int(self.n_actions.max()), 3 * len(self.agents)))
+
+    @property
+    def temperature(self):
+        """Boltzmann temperature T (read-only: the tables keep weights ``exp(Q / T)``)."""
+        return self._temperature
 
     # -- representation --
     @property
@@ -140,14 +145,24 @@ class TabularLearners:
         self._set_ind_q(np.full((ind_rows, len(self.agents), int(self.n_actions.max())), self.initial_q))
 
     def _set_ind_q(self, ind_q):
-        """Hold ``ind_q`` and the 2-D view of it that the kernels index (see :mod:`sparse_learners.kernels`)."""
+        """Hold ``ind_q``, the 2-D view of it that the kernels index, and the weights of both
+        tables (see :mod:`sparse_learners.kernels`)."""
         self._ind_q = ind_q
         self._ind_flat = ind_q.reshape(-1, ind_q.shape[2])
+        self._refresh_weights()
+
+    def _refresh_weights(self):
+        """Rebuild the Boltzmann weights ``exp(Q / T)`` of both tables from their values."""
+        self._joint_w = np.empty_like(self._joint_q)
+        self._ind_w = np.empty_like(self._ind_flat)
+        kernels.refresh_weights(self._joint_q, self._joint_w, self.temperature)
+        kernels.refresh_weights(self._ind_flat, self._ind_w, self.temperature)
 
     # Copies and pickles must keep _ind_flat a view of _ind_q (copying both would detach them).
     def __getstate__(self):
         state = self.__dict__.copy()
-        state.pop("_ind_flat", None)  # a view: rebuilt by __setstate__
+        for derived in ("_ind_flat", "_joint_w", "_ind_w"):  # a view and weights: rebuilt by __setstate__
+            state.pop(derived, None)
         state.pop("_start_cache", None)  # holds the env's compiled model; rebuilt on demand
         return state
 
@@ -161,6 +176,7 @@ class TabularLearners:
             extra = np.full((max(self._n_joint_rows, 2 * len(self._joint_q)) - len(self._joint_q),
                              self._n_joint_actions), self.initial_q)
             self._joint_q = np.concatenate([self._joint_q, extra])
+            self._refresh_weights()
         n_ind = max([self._n_ind_rows] + [len(rows) for rows in self._obs_rows])
         if n_ind > len(self._ind_q):
             shape = (max(n_ind, 2 * len(self._ind_q)) - len(self._ind_q),) + self._ind_q.shape[1:]
@@ -201,7 +217,7 @@ class TabularLearners:
         coordinated, row = self._situation(observations, state, ind_rows)
         actions = np.empty(len(self.agents), dtype=np.int64)
         mode = _EXPLORATION[self.exploration] if explore else kernels.GREEDY
-        kernels.select(self._joint_q, self._ind_flat, self.n_actions, coordinated, row, ind_rows,
+        kernels.select(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, ind_rows,
                        self._rng.random(len(self.agents)), mode, self.temperature, self.epsilon, actions,
                        self._scratch)
         return self._action_dict(actions)
@@ -241,9 +257,9 @@ class TabularLearners:
             next_rows[:] = rows
         else:
             next_coordinated, next_row = self._situation(next_observations, next_state, next_rows)
-        kernels.update(self._joint_q, self._ind_flat, self.n_actions, coordinated, row, rows, action_array,
+        kernels.update(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, rows, action_array,
                        reward_array, float(global_reward), next_coordinated, next_row, next_rows, bool(terminated),
-                       self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], self._scratch)
+                       self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], self.temperature, self._scratch)
 
     # -- training and evaluation --
     def learn(self, env, episodes, *, callback=None, backend="auto"):
@@ -356,7 +372,7 @@ class TabularLearners:
             starts = np.empty((0, model.state_size), dtype=np.int64)
         run_episodes = engine.episode_runner(model.reset, model.step, model.index)
         run_episodes(model.data, model.state_size, starts, n_episodes,
-                            max_steps, env_rng, rng, self._joint_q, self._ind_flat, self.n_actions,
+                            max_steps, env_rng, rng, self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions,
                             self._index_coordinated, self._index_row, mode, self.temperature, self.epsilon, learn,
                             self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], stats["steps"],
                             stats["returns"], stats["terminated"])
@@ -374,7 +390,7 @@ class TabularLearners:
         steps, episode_return, terminated = 0, 0.0, False
         while True:
             rng.random(out=uniforms)
-            kernels.select(self._joint_q, self._ind_flat, self.n_actions, coordinated, row, rows, uniforms, mode,
+            kernels.select(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, rows, uniforms, mode,
                            self.temperature, self.epsilon, actions, self._scratch)
             observations, rewards, terminations, truncations, infos = env.step(self._action_dict(actions))
             steps += 1
@@ -393,9 +409,9 @@ class TabularLearners:
                     next_rows[:] = rows
                 else:
                     next_coordinated, next_row = self._situation(observations, env.state(), next_rows)
-                kernels.update(self._joint_q, self._ind_flat, self.n_actions, coordinated, row, rows, actions,
+                kernels.update(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, rows, actions,
                                reward_array, global_reward, next_coordinated, next_row, next_rows, terminated,
-                               self.alpha, self.gamma, share_scheme, self._scratch)
+                               self.alpha, self.gamma, share_scheme, self.temperature, self._scratch)
             if ended or capped:
                 break
             if not learn:
@@ -502,7 +518,7 @@ class TabularLearners:
 
     def _restore(self, meta, arrays, coordinated, state_encoder=None, observation_encoders=None):
         h = meta["hyperparameters"]
-        self.alpha, self.gamma, self.temperature = h["alpha"], h["gamma"], h["temperature"]
+        self.alpha, self.gamma, self._temperature = h["alpha"], h["gamma"], h["temperature"]
         self.initial_q, self.exploration, self.epsilon, self.shares = h["initial_q"], h["exploration"], h["epsilon"], h["shares"]
         if coordinated is None:
             # IL and MDP learners' predicates are fixed by their class; only a sparse learner's is unknown.
@@ -583,6 +599,7 @@ class MDPLearners(TabularLearners):
         flat = np.ravel_multi_index(tuple(joint_actions.T), tuple(learner.n_actions))
         learner._joint_q[:] = 0.0
         learner._joint_q[learner._index_row, flat] = 1.0
+        learner._refresh_weights()
         return learner
 
 

@@ -22,10 +22,18 @@ from sparse_learners import MDPLearners, SparseTabularLearners, kernels
 P_MIN = 1e-3
 
 
+def weights(table, temperature=0.4):
+    """The Boltzmann weights twin ``exp(Q / T)`` of a 2-D values table, as learners keep it."""
+    out = np.empty_like(table)
+    kernels.refresh_weights(table, out, temperature)
+    return out
+
+
 def choose(row, n, u, mode, temperature=0.4, epsilon=0.0):
     """``kernels.choose`` on the 1-D values ``row`` (the kernel takes a table and a row index)."""
     table = np.asarray(row, dtype=np.float64).reshape(1, -1)
-    return kernels.choose(table, 0, n, u, mode, temperature, epsilon, np.empty(table.shape[1]))
+    return kernels.choose(table, weights(table, temperature), 0, n, u, mode, temperature, epsilon,
+                          np.empty(table.shape[1]))
 
 
 def flat(ind_q):
@@ -38,8 +46,35 @@ def draw(row, n_draws, mode, seed, temperature=0.4, epsilon=0.0):
     n = table.shape[1]
     scratch = np.empty(n)
     u = np.random.default_rng(seed).random(n_draws)
-    picks = np.array([kernels.choose(table, 0, n, x, mode, temperature, epsilon, scratch) for x in u])
+    w = weights(table, temperature)
+    picks = np.array([kernels.choose(table, w, 0, n, x, mode, temperature, epsilon, scratch) for x in u])
     return np.bincount(picks, minlength=n)
+
+
+@pytest.mark.parametrize("row", [[400.0, 399.8, 380.0, 0.0], [-400.0, -399.8, -400.2, -420.0]])
+def test_boltzmann_survives_overflowing_and_underflowing_weights(row):
+    """exp(Q / T) overflows (Q = 400, T = 0.4) or underflows to 0 for every action; the
+    kernel then computes the same softmax with the maximum subtracted."""
+    w = weights(np.array([row]))
+    assert not (0.0 < w.sum() < np.inf)
+    counts = draw(row, 100_000, kernels.BOLTZMANN, seed=7, temperature=0.4)
+    expected = softmax(np.array(row) / 0.4) * counts.sum()
+    keep = expected > 5
+    assert stats.chisquare(counts[keep], expected[keep] * counts[keep].sum() / expected[keep].sum()).pvalue > 1e-3
+    assert counts[~keep].sum() <= 5
+
+
+def test_learner_weights_stay_exp_of_values_over_training():
+    """Every update keeps each weight equal to exp(Q / T) of its value, bit for bit."""
+    from pursuit_env import close_to_coordinate, predator_prey_v0
+    from sparse_learners import SparseTabularLearners
+
+    env = predator_prey_v0.parallel_env(max_cycles=300)
+    learner = SparseTabularLearners(env, coordinated=close_to_coordinate, seed=4)
+    learner.learn(env, 30)
+    assert np.array_equal(learner._joint_w, weights(learner._joint_q))
+    assert np.array_equal(learner._ind_w, weights(learner._ind_flat))
+    assert not np.array_equal(learner._ind_q, np.zeros_like(learner._ind_q))  # it did learn
 
 
 def test_boltzmann_matches_softmax():
@@ -131,8 +166,8 @@ def test_joint_selection_unravels_row_major():
     for j in range(n_joint):
         joint_q = np.zeros((2, n_joint))
         joint_q[1, j] = 1.0
-        kernels.select(joint_q, flat(ind_q), n_actions, True, 1, np.zeros(3, dtype=np.int64), np.array([0.5, 0.1, 0.9]),
-                       kernels.GREEDY, 0.4, 0.0, actions, scratch)
+        kernels.select(joint_q, flat(ind_q), weights(joint_q), weights(flat(ind_q)), n_actions, True, 1,
+                       np.zeros(3, dtype=np.int64), np.array([0.5, 0.1, 0.9]), kernels.GREEDY, 0.4, 0.0, actions, scratch)
         assert tuple(actions) == np.unravel_index(j, (2, 3, 4)) == (j // 12, (j // 4) % 3, j % 4)
         assert kernels.joint_index(actions, n_actions) == j
 
@@ -159,8 +194,8 @@ def test_select_coordinated_uses_only_the_first_uniform():
         for u0 in rng.random(40):
             picks = set()
             for rest in rng.random(5):
-                kernels.select(joint_q, flat(ind_q), n_actions, True, 0, np.zeros(2, dtype=np.int64),
-                               np.array([u0, rest]), mode, 0.4, 0.3, out, scratch)
+                kernels.select(joint_q, flat(ind_q), weights(joint_q), weights(flat(ind_q)), n_actions, True, 0,
+                               np.zeros(2, dtype=np.int64), np.array([u0, rest]), mode, 0.4, 0.3, out, scratch)
                 picks.add(tuple(out))
             a = choose(joint_q[0], 6, u0, mode, 0.4, 0.3)
             assert picks == {(a // 3, a % 3)}
@@ -175,8 +210,8 @@ def test_select_uncoordinated_agent_i_uses_uniform_i():
     out = np.empty(2, dtype=np.int64)
     for _ in range(100):
         u = rng.random(2)
-        kernels.select(np.zeros((0, 6)), flat(ind_q), n_actions, False, 0, rows, u, kernels.BOLTZMANN, 0.4, 0.0, out,
-                       scratch)
+        kernels.select(np.zeros((0, 6)), flat(ind_q), np.zeros((0, 6)), weights(flat(ind_q)), n_actions, False, 0, rows,
+                       u, kernels.BOLTZMANN, 0.4, 0.0, out, scratch)
         assert out[0] == choose(ind_q[2, 0], 2, u[0], kernels.BOLTZMANN, 0.4, 0.0)
         assert out[1] == choose(ind_q[2, 1], 3, u[1], kernels.BOLTZMANN, 0.4, 0.0)
 
