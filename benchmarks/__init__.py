@@ -1,0 +1,1 @@
+"""The pursuit-bench runner (the paper's experiments) and the speed benchmarks."""
