@@ -27,6 +27,9 @@ from numba import njit
 
 from pursuit_env import rules
 
+# Not cache=True: numba's disk cache would not notice a change to the rules (another file);
+# these functions are compiled inline into the engine's loop anyway.
+
 
 class CompiledModel(NamedTuple):
     n_agents: int
@@ -41,7 +44,7 @@ class CompiledModel(NamedTuple):
     start_state: Callable
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def reset(state, rng, data):
     """``state = [prey, predator_0, predator_1]`` cells of a uniformly random start."""
     neighbors = data[0]
@@ -51,7 +54,7 @@ def reset(state, rng, data):
     state[2] = p1
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def step(state, actions, rng, data, rewards_out):
     neighbors, grid_size, stay_probability, outcome_rewards = data[:4]
     event, failed, prey, p0, p1 = rules.step(
@@ -65,7 +68,7 @@ def step(state, actions, rng, data, rewards_out):
     return event == rules.CAPTURE
 
 
-@njit(cache=True, inline="always")
+@njit(inline="always")
 def index(state, data):
     # rules.state_index, with the relative cells looked up in data[4] (no integer division).
     relative = data[4]

@@ -116,6 +116,16 @@ def move_prey(prey, p0, p1, rng, neighbors, stay_probability):
     if u < stay_probability:
         return prey
     around = neighbors[prey]
+    if p0 not in around and p1 not in around:
+        # No predator on or next to the prey (the common case): all four are free.
+        choice = int((u - stay_probability) / (1.0 - stay_probability) * 4)
+        if choice == 0:
+            return around[UP]
+        if choice == 1:
+            return around[DOWN]
+        if choice == 2:
+            return around[LEFT]
+        return around[RIGHT]
     up, down, left, right = around[UP], around[DOWN], around[LEFT], around[RIGHT]
     up_free = up != p0 and up != p1
     down_free = down != p0 and down != p1
