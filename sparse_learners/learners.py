@@ -205,7 +205,7 @@ class TabularLearners:
             found = self._add_state(key, state)
             self._grow()
         coordinated, row = found
-        ind_rows[:] = row
+        ind_rows.fill(row)
         return coordinated, row
 
     # -- acting --
@@ -390,16 +390,17 @@ class TabularLearners:
         steps, episode_return, terminated = 0, 0.0, False
         while True:
             rng.random(out=uniforms)
-            kernels.select(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, rows, uniforms, mode,
-                           self.temperature, self.epsilon, actions, self._scratch)
+            kernels.select(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row,
+                           rows, uniforms, mode, self.temperature, self.epsilon, actions, self._scratch)
             observations, rewards, terminations, truncations, infos = env.step(self._action_dict(actions))
             steps += 1
             reward_array = np.array([rewards[agent] for agent in agents], dtype=np.float64)
-            global_reward = infos[agents[0]].get("global_reward", float(reward_array.sum()))
+            info = infos[agents[0]]
+            global_reward = info["global_reward"] if "global_reward" in info else float(reward_array.sum())
             episode_return += global_reward
             terminated = any(terminations.values())
             ended = terminated or any(truncations.values())
-            if not ended and set(env.agents) != set(agents):
+            if not ended and len(env.agents) != n:
                 raise RuntimeError("tabular learners need all agents to act until the episode ends together")
             capped = max_steps is not None and steps >= max_steps
             if learn:
@@ -409,9 +410,9 @@ class TabularLearners:
                     next_rows[:] = rows
                 else:
                     next_coordinated, next_row = self._situation(observations, env.state(), next_rows)
-                kernels.update(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, rows, actions,
-                               reward_array, global_reward, next_coordinated, next_row, next_rows, terminated,
-                               self.alpha, self.gamma, share_scheme, self.temperature, self._scratch)
+                kernels.update(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated,
+                               row, rows, actions, reward_array, global_reward, next_coordinated, next_row, next_rows,
+                               terminated, self.alpha, self.gamma, share_scheme, self.temperature, self._scratch)
             if ended or capped:
                 break
             if not learn:
@@ -436,7 +437,7 @@ class TabularLearners:
         return self.agents
 
     def _action_dict(self, actions):
-        return {agent: int(actions[i]) + self._action_starts[i] for i, agent in enumerate(self.agents)}
+        return {agent: a + start for agent, a, start in zip(self.agents, actions.tolist(), self._action_starts)}
 
     def _action_array(self, actions):
         array = np.empty(len(self.agents), dtype=np.int64)
