@@ -21,7 +21,6 @@ Usage: ``python benchmarks/env_speed.py [--repeats N] [--steps N] [--json PATH]`
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -31,6 +30,7 @@ import numpy as np
 import pettingzoo
 from pettingzoo.sisl import pursuit_v5
 
+from benchmarks.machine import machine
 from pursuit_env import predator_prey_v0
 
 OURS, SISL = "predator_prey_v0", "sisl pursuit_v5"
@@ -78,28 +78,6 @@ def busy_cpu_seconds():
     return (sum(ticks) - ticks[3] - ticks[4]) / os.sysconf("SC_CLK_TCK"), own  # all but idle and iowait
 
 
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo") as cpuinfo:
-            for line in cpuinfo:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def machine():
-    return {
-        "cpus": os.cpu_count(),
-        "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
-        "cpu_model": cpu_model(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pettingzoo": pettingzoo.__version__,
-    }
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--repeats", type=int, default=9, help="timed runs of each env, interleaved (default 9)")
@@ -134,7 +112,7 @@ def main(argv=None):
 
     medians = {name: statistics.median(values) for name, values in runs.items()}
     ratio = medians[OURS] / medians[SISL]
-    info = machine()
+    info = machine(pettingzoo=pettingzoo.__version__)
     print(
         f"{info['cpu_model']}, {info['cpus_usable']}/{info['cpus']} CPUs usable, Python {info['python']}, "
         f"numpy {info['numpy']}, pettingzoo {info['pettingzoo']}"

@@ -14,7 +14,6 @@ Usage: ``python benchmarks/planning_speed.py [--repeats N] [--json PATH]``
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -23,6 +22,7 @@ from datetime import datetime, timezone
 import numpy as np
 import scipy
 
+from benchmarks.machine import machine
 from pursuit_env import PredatorPreyEnv
 from pursuit_env.exact import transition_model
 from sparse_learners import planning
@@ -31,27 +31,9 @@ TARGET_SECONDS = 10.0
 GAMMA = 0.9
 
 
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo") as cpuinfo:
-            for line in cpuinfo:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def machine():
-    return {
-        "cpus": os.cpu_count(),
-        "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
-        "cpu_model": cpu_model(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "loadavg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
-    }
+def planning_machine():
+    """The machine, with scipy's version and the load average (planning is sensitive to both)."""
+    return machine(scipy=scipy.__version__, loadavg_1min=os.getloadavg()[0] if hasattr(os, "getloadavg") else None)
 
 
 def timed(fn, *args, **kwargs):
@@ -95,7 +77,7 @@ def main(argv=None):
         runs.append(seconds)
     medians = {stage: statistics.median(run[stage] for run in runs) for stage in runs[0]}
     total = medians["build_model"] + medians["min_steps_vi"] + medians["discounted_vi"]
-    info = machine()
+    info = planning_machine()
     print(f"{info['cpu_model']}, {info['cpus_usable']}/{info['cpus']} CPUs usable, Python {info['python']}, "
           f"numpy {info['numpy']}, scipy {info['scipy']}, load average {info['loadavg_1min']}")
     nnz = results["nonzeros"]

@@ -305,7 +305,6 @@ def _policy_moments(model, policy, *, second, solver):
     s_f = s_pi[keep][:, keep]
     w_f = w_pi[keep][:, used]
     d_f = d[used][:, keep]
-    n_f, n_u = len(keep), len(used)
     # T = 1 + T' gives E T^2 = 1 + 2 E T' + E T'^2 = 2 E T - 1 + E T'^2: the same system.
     second_rhs = (lambda m1: 2.0 * m1 - 1.0) if second else None
     solve = _solve_iterative if solver == "iterative" else _solve_direct

@@ -177,16 +177,16 @@ def test_paper_numbers_appear_only_for_the_papers_200000_episodes(episodes, show
 
 
 def test_optimal_exact_capture_time_is_the_planner_expectation_over_the_starts(baseline_dir):
-    from pursuit_env import PredatorPreyEnv
     from benchmarks.protocol import optimal_solution, start_positions
+    from pursuit_env import rules
     from sparse_learners import planning
 
     model, policy = optimal_solution()
-    env = PredatorPreyEnv()
-    indices = []
+    g = 10
+    indices = []  # from the positions by the rule function, not through env.reset as the report does
     for start in start_positions(SMALL_PROTOCOL):
-        env.reset(options=start)
-        indices.append(env.state_index(env.state()))
+        cells = [y * g + x for x, y in (start["positions"][k] for k in ("prey", "predator_0", "predator_1"))]
+        indices.append(rules.state_index(*cells, g))
     optimal = _summary(baseline_dir)["methods"]["optimal"]
     assert optimal["exact_capture_time"] == planning.expected_steps(model, policy, starts=indices)
 
