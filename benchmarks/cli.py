@@ -1,12 +1,14 @@
 """``pursuit-bench``: reproduce Kok & Vlassis' Figure 3 and Table 1.
 
     pursuit-bench reproduce [--episodes 200000] [--runs 10] [--eval-every 500] [--starts 100]
-                            [--repeats 5] [--methods IL,MDP,sparse,manual] [--seed 0]
-                            [--out results] [--workers N] [--backend local|ray] [--ray-address A]
+                            [--repeats 5] [--eval-cap 1000] [--methods IL,MDP,sparse,manual,optimal]
+                            [--seed 0] [--out results] [--workers N] [--backend local|ray]
+                            [--ray-address A] [--quiet]
     pursuit-bench sensitivity [same options] [--initial-q 0,-10,10]
 """
 
 import argparse
+import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -126,6 +128,8 @@ def main(argv=None):
             protocols = [_protocol(args)]
         else:
             protocols = [_protocol(args, initial_q=q) for q in args.initial_q]
+        if importlib.util.find_spec("matplotlib") is None:
+            raise BenchError('the report needs matplotlib: pip install "sparse-pursuit[bench]"')
         if args.backend == "ray":
             check_ray(args.ray_address)
         if args.command == "reproduce":

@@ -13,8 +13,6 @@ from benchmarks.runner import write_atomic
 
 # Kok & Vlassis, Table 1 (capture time after 200,000 episodes) and the text of section 4.
 PAPER_TABLE1 = {"IL": 16.08, "manual": 14.44, "sparse": 12.70, "MDP": 13.92}
-PAPER_MDP_450K = 12.34
-PAPER_SPARSE_CONVERGED_EPISODE = 60_000
 LABELS = {"IL": "Independent learners", "manual": "Manual policy", "sparse": "Sparse Tabular", "MDP": "MDP Learners",
           "optimal": "Optimal policy"}
 COLORS = {"IL": "tab:orange", "manual": "tab:gray", "sparse": "tab:blue", "MDP": "tab:green", "optimal": "black"}

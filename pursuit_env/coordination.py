@@ -12,6 +12,9 @@ def close_to_coordinate(state, distance=2, grid_size=10):
     within ``distance`` of the prey. On the default 10x10 grid with ``distance=2`` it
     marks 1,248 of the 9,702 states.
 
+    ``grid_size`` must be the env's: a learner calls the predicate with the state alone,
+    so on another grid pass e.g. ``lambda s: close_to_coordinate(s, grid_size=env.grid_size)``.
+
     Returns a Python ``bool``.
     """
     dx0, dy0, dx1, dy1 = (int(v) for v in state)

@@ -118,18 +118,15 @@ class PredatorPreyEnv(ParallelEnv):
         self.step_reward = float(step_reward)
         self.prey_stay_probability = float(prey_stay_probability)
         self.max_cycles = int(max_cycles)
-        # _outcomes[event][failed + 1] = (r_0, r_1, r_0 + r_1, event name): rules.local_reward
-        # evaluated once for every outcome of rules.step, so a step only looks it up.
-        values = (self.capture_reward, self.collision_reward, self.failed_capture_reward, self.step_reward)
-        self._reward_values = values
-        self._outcomes = []
-        for event, name in enumerate(rules.EVENT_NAMES):
-            row = []
-            for failed in (-1, 0, 1):
-                r0 = rules.local_reward(0, event, failed, *values)
-                r1 = rules.local_reward(1, event, failed, *values)
-                row.append((r0, r1, r0 + r1, name))
-            self._outcomes.append(row)
+        self._reward_values = (self.capture_reward, self.collision_reward, self.failed_capture_reward, self.step_reward)
+        # outcome_rewards[event][failed + 1][agent]: rules.local_reward of every outcome of
+        # rules.step, evaluated once (the compiled and exact models take the same table);
+        # _outcomes adds the global reward and the event's name, so a step only looks up.
+        self.outcome_rewards = rules.outcome_rewards(*self._reward_values)
+        self._outcomes = [
+            [(r0, r1, r0 + r1, name) for r0, r1 in by_failed]
+            for by_failed, name in zip(self.outcome_rewards, rules.EVENT_NAMES)
+        ]
         self.render_mode = render_mode
 
         self.possible_agents = [f"predator_{i}" for i in range(self.n_predators)]

@@ -124,11 +124,7 @@ def transition_model(env=None, **kwargs):
     pre0 = pre0.ravel()
     pre1 = pre1.ravel()
 
-    values = (env.capture_reward, env.collision_reward, env.failed_capture_reward, env.step_reward)
-    outcome_rewards = np.array(
-        [[[rules.local_reward(agent, ev, fl, *values) for agent in range(2)] for fl in (-1, 0, 1)]
-         for ev in range(len(rules.EVENT_NAMES))]
-    )
+    outcome_rewards = np.array(env.outcome_rewards)  # [event, failed + 1, agent], from rules.local_reward
     local_rewards = outcome_rewards[event, failed + 1]  # (rows, 2)
 
     # The prey's move from every configuration (q_0, q_1), as an (n_states, n_states) matrix.

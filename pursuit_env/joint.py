@@ -28,6 +28,8 @@ class PredatorPreyJointEnv(gymnasium.Env):
         self.action_space = spaces.MultiDiscrete([self.game.action_space(a).n for a in self.game.possible_agents], dtype=np.int64)
 
     def reset(self, *, seed=None, options=None):
+        if options is not None and "positions" in options:
+            self.game._cells_from_positions(options["positions"])  # reject bad positions before reseeding
         super().reset(seed=seed)
         self.game.np_random = self.np_random  # one stream: Gymnasium's seeding drives the game
         self.game.reset(options=options)

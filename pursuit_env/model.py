@@ -80,13 +80,9 @@ def compiled_model(env):
     """The :class:`CompiledModel` of a :class:`~pursuit_env.env.PredatorPreyEnv`'s parameters."""
     g = env.grid_size
     n_cells = g * g
-    values = (env.capture_reward, env.collision_reward, env.failed_capture_reward, env.step_reward)
-    # outcome_rewards[event, failed + 1, agent] and relative[prey, cell]: rules.local_reward
-    # and rules.relative_cell tabulated once.
-    outcome_rewards = np.array(
-        [[[rules.local_reward(agent, event, failed, *values) for agent in range(2)] for failed in (-1, 0, 1)]
-         for event in range(len(rules.EVENT_NAMES))]
-    )
+    # outcome_rewards[event, failed + 1, agent] (the env's table of rules.local_reward) and
+    # relative[prey, cell] (rules.relative_cell tabulated once).
+    outcome_rewards = np.array(env.outcome_rewards)
     relative = np.array([[rules.relative_cell(cell, prey, g) for cell in range(n_cells)] for prey in range(n_cells)],
                         dtype=np.int64)
     data = (np.array(env._neighbors, dtype=np.int64), g, env.prey_stay_probability, outcome_rewards, relative)

@@ -174,6 +174,15 @@ def local_reward(agent, event, failed, capture, collision, failed_capture, step_
     return step_reward
 
 
+def outcome_rewards(capture, collision, failed_capture, step_reward):
+    """:func:`local_reward` of every outcome: ``table[event][failed + 1][agent]`` (nested lists)."""
+    values = (capture, collision, failed_capture, step_reward)
+    return [
+        [[local_reward(agent, event, failed, *values) for agent in range(2)] for failed in (-1, 0, 1)]
+        for event in range(len(EVENT_NAMES))
+    ]
+
+
 @register_jitable
 def relative_cell(cell, prey, grid_size):
     """Cell of ``cell`` in the frame where the prey sits at cell 0 (``(x, y) = (0, 0)``)."""

@@ -21,11 +21,6 @@ from numba import njit
 from sparse_learners import kernels
 
 
-@njit(cache=True)
-def _scratch_size(joint_q, n_actions):
-    return max(joint_q.shape[1], np.max(n_actions), 3 * len(n_actions))
-
-
 @functools.lru_cache(maxsize=None)
 def episode_runner(reset, step, index):
     """The compiled episode loop for one model's ``reset``, ``step`` and ``index`` functions.
@@ -57,7 +52,7 @@ def episode_runner(reset, step, index):
         uniforms = np.empty(n_agents)
         ind_rows = np.empty(n_agents, np.int64)
         next_ind_rows = np.empty(n_agents, np.int64)
-        scratch = np.empty(_scratch_size(joint_q, n_actions))
+        scratch = np.empty(kernels.scratch_size(joint_q.shape[1], n_actions))
         for episode in range(n_episodes):
             if starts.shape[0] > 0:
                 state[:] = starts[episode % starts.shape[0]]

@@ -30,6 +30,7 @@ generic loop draw them from the same stream in the same order).
 
 import math
 
+import numpy as np
 from numba import njit
 
 GREEDY, BOLTZMANN, EPSILON_GREEDY = 0, 1, 2
@@ -164,6 +165,12 @@ def shares(scheme, rewards, taken_values, out, offset, n):
         total += out[offset + i]
     for i in range(n):
         out[offset + i] = 1.0 / n if total == 0.0 else out[offset + i] / total
+
+
+@njit(cache=True)
+def scratch_size(n_joint_actions, n_actions):
+    """Length of the float64 ``scratch`` buffer that :func:`select` and :func:`update` need."""
+    return max(n_joint_actions, np.max(n_actions), 3 * len(n_actions))
 
 
 @njit(cache=True, inline="always")

@@ -93,7 +93,7 @@ class TabularLearners:
         if not _observation_keys and hasattr(base, "n_states") and hasattr(base, "state_from_index"):
             self._enumerate_states(base)
         self._allocate(self._n_joint_rows, self._n_ind_rows)
-        self._scratch = np.empty(max(self._n_joint_actions, int(self.n_actions.max()), 3 * len(self.agents)))
+        self._scratch = np.empty(kernels.scratch_size(self._n_joint_actions, self.n_actions))
 
     @property
     def temperature(self):
@@ -333,10 +333,20 @@ class TabularLearners:
             self._run_engine(model, n_episodes, stats, learn=False, env_rng=np.random.default_rng(env_seed),
                              rng=tie_rng, starts=start_states, max_steps=cap)
         else:
-            for episode in range(n_episodes):
-                options = None if starts is None else starts[episode // repeats]
-                self._run_python_episode(env, env_seed if episode == 0 else None, options, kernels.GREEDY,
-                                         tie_rng, False, max_steps, stats, episode)
+            # reset(seed=...) replaces the env's generator: keep the training stream's for afterwards.
+            base = env.unwrapped
+            training_rng = getattr(base, "np_random", None)
+            training_state = training_rng.bit_generator.state if isinstance(training_rng, np.random.Generator) else None
+            try:
+                for episode in range(n_episodes):
+                    options = None if starts is None else starts[episode // repeats]
+                    self._run_python_episode(env, env_seed if episode == 0 else None, options, kernels.GREEDY,
+                                             tie_rng, False, max_steps, stats, episode)
+            finally:
+                if training_rng is not None:
+                    base.np_random = training_rng
+                if training_state is not None:
+                    training_rng.bit_generator.state = training_state
         stats["mean_steps"] = float(stats["steps"].mean())
         stats["terminated_fraction"] = float(stats["terminated"].mean())
         stats["mean_return"] = float(stats["returns"].mean())
@@ -557,7 +567,7 @@ class TabularLearners:
         self._encode_state = state_encoder or _as_key
         self._encode_observation = observation_encoders or [_as_key] * len(self.agents)
         self._custom_keys = bool(meta.get("custom_keys", False))
-        self._scratch = np.empty(max(self._n_joint_actions, int(self.n_actions.max()), 3 * len(self.agents)))
+        self._scratch = np.empty(kernels.scratch_size(self._n_joint_actions, self.n_actions))
 
 
 class IndependentLearners(TabularLearners):

@@ -324,3 +324,12 @@ def test_state_from_index_accepts_numpy_integers():
     env = PredatorPreyEnv()
     np.testing.assert_array_equal(env.state_from_index(np.int64(9701)), [9, 9, 8, 9])
     np.testing.assert_array_equal(env.state_from_index(0), [1, 0, 2, 0])
+
+
+def test_joint_env_rejected_reset_keeps_the_stream():
+    env = PredatorPreyJointEnv()
+    env.reset(seed=3)
+    before = env.np_random.bit_generator.state
+    with pytest.raises(ValueError, match="positions"):
+        env.reset(seed=99, options={"positions": {"prey": (0, 0)}})
+    assert env.np_random.bit_generator.state == before

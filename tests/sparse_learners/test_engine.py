@@ -345,3 +345,15 @@ def test_compiled_model_must_match_the_tables():
     learner = IndependentLearners(PredatorPreyEnv(grid_size=4), seed=0)
     with pytest.raises(ValueError, match="does not match"):
         learner.learn(PredatorPreyEnv(grid_size=5), 1, backend="compiled")
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_evaluate_leaves_the_training_streams_alone(backend):
+    """evaluate reseeds the game for itself; training afterwards continues as if it had not run."""
+    interrupted, plain = PredatorPreyEnv(max_cycles=300), PredatorPreyEnv(max_cycles=300)
+    a, b = MDPLearners(interrupted, seed=5), MDPLearners(plain, seed=5)
+    a.learn(interrupted, 15, backend=backend)
+    a.evaluate(interrupted, episodes=3, max_steps=40, backend=backend, seed=11)
+    a.learn(interrupted, 15, backend=backend)
+    b.learn(plain, 30, backend=backend)
+    assert np.array_equal(a._joint_q, b._joint_q)
