@@ -19,18 +19,15 @@ Usage: ``python benchmarks/env_speed.py [--repeats N] [--steps N] [--json PATH]`
 """
 
 import argparse
-import json
 import os
 import statistics
-import sys
 import time
-from datetime import datetime, timezone
 
 import numpy as np
 import pettingzoo
 from pettingzoo.sisl import pursuit_v5
 
-from benchmarks.machine import machine
+from benchmarks.machine import machine, write_figures
 from pursuit_env import predator_prey_v0
 
 OURS, SISL = "predator_prey_v0", "sisl pursuit_v5"
@@ -132,21 +129,16 @@ def main(argv=None):
     )
 
     if args.json:
-        result = {
-            "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "command": [sys.executable, *sys.argv],
-            "machine": info,
-            "steps_per_run": n_steps,
-            "steps_per_second": runs,
-            "median_steps_per_second": medians,
-            "ratio_of_medians": ratio,
-            "other_processes_busy_cores": other_cores,
-            "targets": {"steps_per_second": TARGET_STEPS_PER_SECOND, "ratio": TARGET_RATIO,
-                        "met": speed_ok and ratio_ok},
-        }
-        with open(args.json, "w") as out:
-            json.dump(result, out, indent=2)
-            out.write("\n")
+        write_figures(
+            args.json,
+            info,
+            steps_per_run=n_steps,
+            steps_per_second=runs,
+            median_steps_per_second=medians,
+            ratio_of_medians=ratio,
+            other_processes_busy_cores=other_cores,
+            targets={"steps_per_second": TARGET_STEPS_PER_SECOND, "ratio": TARGET_RATIO, "met": speed_ok and ratio_ok},
+        )
 
 
 if __name__ == "__main__":

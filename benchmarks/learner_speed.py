@@ -11,10 +11,10 @@ have their typical learned length and the compile time is paid), then timed repe
 """
 
 import argparse
-import json
 import statistics
 import time
 
+from benchmarks.machine import machine, write_figures
 from pursuit_env import close_to_coordinate, predator_prey_v0
 from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners
 
@@ -53,8 +53,7 @@ def main(argv=None):
         figures[name] = {"generic_steps_per_s": g, "engine_steps_per_s": c, "generic": generic, "engine": compiled}
         print(f"{name:8s} {g:16,.0f} {c:16,.0f} {c / g:7.1f}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(figures, f, indent=2)
+        write_figures(args.json, machine(), learners=figures)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,10 @@
 """What machine a benchmark ran on, for the figures in docs/performance.md."""
 
+import json
 import os
 import platform
+import sys
+from datetime import datetime, timezone
 
 import numpy as np
 
@@ -28,3 +31,16 @@ def machine(**versions):
         "numpy": np.__version__,
         **versions,
     }
+
+
+def write_figures(path, machine_info, **figures):
+    """Write a benchmark's ``figures`` to ``path`` as JSON, with the date, command and machine."""
+    record = {
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "command": [sys.executable, *sys.argv],
+        "machine": machine_info,
+        **figures,
+    }
+    with open(path, "w") as f:
+        json.dump(record, f, indent=2)
+        f.write("\n")

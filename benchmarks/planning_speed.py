@@ -12,17 +12,14 @@ Usage: ``python benchmarks/planning_speed.py [--repeats N] [--json PATH]``
 """
 
 import argparse
-import json
 import os
 import statistics
-import sys
 import time
-from datetime import datetime, timezone
 
 import numpy as np
 import scipy
 
-from benchmarks.machine import machine
+from benchmarks.machine import machine, write_figures
 from pursuit_env import PredatorPreyEnv
 from pursuit_env.exact import transition_model
 from sparse_learners import planning
@@ -95,20 +92,16 @@ def main(argv=None):
               f"{r['expected_capture_time']:.4f} steps (std {r['std']:.3f})")
 
     if args.json:
-        out = {
-            "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "command": [sys.executable, *sys.argv],
-            "machine": info,
-            "seconds": runs,
-            "median_seconds": medians,
-            "total_seconds": total,
-            "results": results,
-            "target_seconds": TARGET_SECONDS,
-            "met": total < TARGET_SECONDS,
-        }
-        with open(args.json, "w") as f:
-            json.dump(out, f, indent=2)
-            f.write("\n")
+        write_figures(
+            args.json,
+            info,
+            seconds=runs,
+            median_seconds=medians,
+            total_seconds=total,
+            results=results,
+            target_seconds=TARGET_SECONDS,
+            met=total < TARGET_SECONDS,
+        )
 
 
 if __name__ == "__main__":
