@@ -22,10 +22,14 @@ import argparse
 import os
 import statistics
 import time
+import warnings
 
 import numpy as np
 import pettingzoo
-from pettingzoo.sisl import pursuit_v5
+
+with warnings.catch_warnings():  # PettingZoo deprecates importing its own env modules; the comparison needs one
+    warnings.simplefilter("ignore", DeprecationWarning)
+    from pettingzoo.sisl import pursuit_v5
 
 from benchmarks.machine import machine, write_figures
 from pursuit_env import predator_prey_v0
