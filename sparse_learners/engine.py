@@ -68,32 +68,31 @@ def episode_runner(reset, step, index):
             while True:
                 for i in range(n_agents):
                     uniforms[i] = rng.random()
-                kernels.select(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows, uniforms, mode,
-                               temperature, epsilon, actions, scratch)
+                kernels.select(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows,
+                               uniforms, mode, temperature, epsilon, actions, scratch)
                 terminated = step(state, actions, env_rng, data, rewards)
                 steps += 1
                 global_reward = 0.0
                 for i in range(n_agents):
                     global_reward += rewards[i]
                 episode_return += global_reward
-                if terminated:
-                    # Terminal: nothing to bootstrap from (the next situation is not looked up:
-                    # a captured configuration is not one of the model's states).
-                    if learn:
-                        kernels.update(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
-                                       global_reward, False, 0, ind_rows, True, alpha, gamma, share_scheme, temperature, scratch)
-                    break
-                s_next = index(state, data)
+                s_next, next_coordinated, next_row = s, False, 0
+                if not terminated:
+                    # A terminal step looks nothing up: nothing is bootstrapped from it, and a
+                    # captured configuration is not one of the model's states.
+                    s_next = index(state, data)
+                    next_coordinated = coordinated_of[s_next]
+                    next_row = row_of[s_next]
                 for i in range(n_agents):
-                    next_ind_rows[i] = row_of[s_next]
+                    next_ind_rows[i] = next_row
                 if learn:
-                    kernels.update(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows, actions, rewards,
-                                   global_reward, coordinated_of[s_next], row_of[s_next], next_ind_rows, False,
-                                   alpha, gamma, share_scheme, temperature, scratch)
-                if steps >= max_steps:
+                    kernels.update(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows,
+                                   actions, rewards, global_reward, next_coordinated, next_row, next_ind_rows,
+                                   terminated, alpha, gamma, share_scheme, temperature, scratch)
+                if terminated or steps >= max_steps:
                     break
                 s = s_next
-                coordinated = coordinated_of[s]
+                coordinated = next_coordinated
                 for i in range(n_agents):
                     ind_rows[i] = next_ind_rows[i]
             out_steps[episode] = steps
