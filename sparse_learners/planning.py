@@ -164,19 +164,11 @@ def min_steps_policy(model, *, tol=1e-9, max_iterations=100_000):
     if len(stuck):
         raise ValueError(f"{len(stuck)} state(s) cannot reach termination under any action (e.g. state {stuck[0]}): "
                          "every policy takes infinitely many steps from them")
-    values = np.zeros(n_states)
-    for iteration in range(1, max_iterations + 1):
-        q = (1.0 + _expected_next(ordinary, weights, mixtures, values)).reshape(n_states, n_actions)
-        new = q.min(axis=1)
-        change = np.abs(new - values).max()
-        values = new
-        if change <= tol:
-            break
-    else:
-        raise ConvergenceError(f"min-steps value iteration did not converge to tol={tol} in {max_iterations} sweeps "
-                               f"(last change {change:.3g})")
-    q = (1.0 + _expected_next(ordinary, weights, mixtures, values)).reshape(n_states, n_actions)
-    return PlanResult(values=values, policy=q.argmin(axis=1).astype(np.int64), iterations=iteration)
+
+    def backup(values):
+        return (1.0 + _expected_next(ordinary, weights, mixtures, values)).reshape(n_states, n_actions)
+
+    return _value_iteration(backup, n_states, tol, tol, max_iterations, maximise=False, what="min-steps")
 
 
 def discounted_policy(model, gamma=0.9, *, tol=1e-9, max_iterations=100_000):
@@ -197,19 +189,31 @@ def discounted_policy(model, gamma=0.9, *, tol=1e-9, max_iterations=100_000):
     reward = np.asarray(model.global_reward, dtype=np.float64)
     n_states, n_actions = model.n_states, model.n_actions
     threshold = tol * (1.0 - gamma) / gamma if gamma > 0 else np.inf
+
+    def backup(values):
+        return (reward + gamma * _expected_next(ordinary, weights, mixtures, values)).reshape(n_states, n_actions)
+
+    return _value_iteration(backup, n_states, threshold, tol, max_iterations, maximise=True, what="discounted")
+
+
+def _value_iteration(backup, n_states, threshold, tol, max_iterations, *, maximise, what):
+    """``V <- best_a backup(V)[s, a]`` from ``V = 0`` until a sweep changes no value by more
+    than ``threshold``; the greedy policy of the final values. ``backup(V)`` has shape
+    ``(n_states, n_actions)``; ``tol`` and ``what`` only word the error."""
     values = np.zeros(n_states)
     for iteration in range(1, max_iterations + 1):
-        q = (reward + gamma * _expected_next(ordinary, weights, mixtures, values)).reshape(n_states, n_actions)
-        new = q.max(axis=1)
+        q = backup(values)
+        new = q.max(axis=1) if maximise else q.min(axis=1)
         change = np.abs(new - values).max()
         values = new
         if change <= threshold:
             break
     else:
-        raise ConvergenceError(f"discounted value iteration did not converge to tol={tol} in {max_iterations} sweeps "
+        raise ConvergenceError(f"{what} value iteration did not converge to tol={tol} in {max_iterations} sweeps "
                                f"(last change {change:.3g})")
-    q = (reward + gamma * _expected_next(ordinary, weights, mixtures, values)).reshape(n_states, n_actions)
-    return PlanResult(values=values, policy=q.argmax(axis=1).astype(np.int64), iterations=iteration)
+    q = backup(values)
+    policy = q.argmax(axis=1) if maximise else q.argmin(axis=1)
+    return PlanResult(values=values, policy=policy.astype(np.int64), iterations=iteration)
 
 
 def _check_iteration_args(tol, max_iterations):
