@@ -239,13 +239,19 @@ def test_terminal_next_state_is_not_looked_up(exact):
 
 # -- special hyperparameters and initial values --
 
-@pytest.mark.parametrize("k,k_next", [(0, 1), (2, 3), (2, 0), (0, 2)], ids=["eq3", "eq4", "eq5", "eq6"])
-def test_alpha_one_replaces_the_value_by_the_target(k, k_next, exact):
-    learner = make("sparse", exact, alpha=1.0)
+def four_known_states(exact, **kwargs):
+    """A sparse learner with known values in states 0, 1 (individual) and 2, 3 (joint)."""
+    learner = make("sparse", exact, **kwargs)
     set_joint(learner, 3, JOINT_NEXT)
     set_joint(learner, 2, np.full((2, 3), 4.0))
     set_individual(learner, 1, [[4.0, -2.0], [1.0, 6.0, -8.0]])
     set_individual(learner, 0, [[4.0, -2.0], [1.0, 6.0, -8.0]])
+    return learner
+
+
+@pytest.mark.parametrize("k,k_next", [(0, 1), (2, 3), (2, 0), (0, 2)], ids=["eq3", "eq4", "eq5", "eq6"])
+def test_alpha_one_replaces_the_value_by_the_target(k, k_next, exact):
+    learner = four_known_states(exact, alpha=1.0)
     step(learner, k, (1, 2), (3.0, -5.0), k_next)
     got = values(learner, k)
     if (k, k_next) == (0, 1):  # r_i + 1/2 * own max
@@ -260,11 +266,7 @@ def test_alpha_one_replaces_the_value_by_the_target(k, k_next, exact):
 
 @pytest.mark.parametrize("k,k_next", [(0, 1), (2, 3), (2, 0), (0, 2)], ids=["eq3", "eq4", "eq5", "eq6"])
 def test_gamma_zero_ignores_the_next_state(k, k_next, exact):
-    learner = make("sparse", exact, gamma=0.0)
-    set_joint(learner, 3, JOINT_NEXT)
-    set_joint(learner, 2, np.full((2, 3), 4.0))
-    set_individual(learner, 1, [[4.0, -2.0], [1.0, 6.0, -8.0]])
-    set_individual(learner, 0, [[4.0, -2.0], [1.0, 6.0, -8.0]])
+    learner = four_known_states(exact, gamma=0.0)
     step(learner, k, (1, 2), (3.0, -5.0), k_next)
     got = values(learner, k)
     if k == 0:  # 1/2 * q + 1/2 * r_i
