@@ -31,10 +31,10 @@ def episode_runner(reset, step, index):
     disk); ``nogil`` lets threads run it in parallel.
     """
 
-    @njit(nogil=True)
-    def run_episodes(data, state_size, starts, n_episodes, max_steps, env_rng, rng,
-                     joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated_of, row_of, mode, temperature, epsilon,
-                     learn, alpha, gamma, share_scheme, out_steps, out_returns, out_terminated):
+    @njit(nogil=True, _nrt=False)
+    def run_episodes(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, joint_w, ind_w, n_actions,
+                     coordinated_of, row_of, mode, temperature, epsilon, learn, alpha, gamma, share_scheme, work,
+                     out_steps, out_returns, out_terminated):
         """Run ``n_episodes`` episodes; learn from them if ``learn``.
 
         Episode ``k`` starts from ``starts[k % len(starts)]`` (int64 ``(n_starts, state_size)``)
@@ -46,16 +46,11 @@ def episode_runner(reset, step, index):
         steps, global return and termination go to ``out_*`` (length ``n_episodes``).
         """
         n_agents = len(n_actions)
-        state = np.empty(state_size, np.int64)
-        actions = np.empty(n_agents, np.int64)
-        rewards = np.empty(n_agents)
-        uniforms = np.empty(n_agents)
-        ind_rows = np.empty(n_agents, np.int64)
-        next_ind_rows = np.empty(n_agents, np.int64)
-        scratch = np.empty(kernels.scratch_size(joint_q.shape[1], n_actions))
+        state, actions, rewards, uniforms, ind_rows, next_ind_rows, scratch = work
         for episode in range(n_episodes):
             if starts.shape[0] > 0:
-                state[:] = starts[episode % starts.shape[0]]
+                for j in range(state.shape[0]):
+                    state[j] = starts[episode % starts.shape[0], j]
             else:
                 reset(state, env_rng, data)
             s = index(state, data)
@@ -100,3 +95,12 @@ def episode_runner(reset, step, index):
             out_terminated[episode] = terminated
 
     return run_episodes
+
+
+def workspace(state_size, n_actions, n_joint_actions):
+    """The buffers ``run_episodes`` works in (it allocates nothing itself): ``state``,
+    ``actions``, ``rewards``, ``uniforms``, ``ind_rows``, ``next_ind_rows``, ``scratch``."""
+    n_agents = len(n_actions)
+    return (np.empty(state_size, np.int64), np.empty(n_agents, np.int64), np.empty(n_agents), np.empty(n_agents),
+            np.empty(n_agents, np.int64), np.empty(n_agents, np.int64),
+            np.empty(kernels.scratch_size(n_joint_actions, n_actions)))

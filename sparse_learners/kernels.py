@@ -124,7 +124,7 @@ def joint_index(actions, n_actions):
     return index
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def select(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, joint_row, ind_rows, uniforms, mode,
            temperature, epsilon, actions_out, scratch):
     """Write each agent's action for a situation into ``actions_out`` (int64 ``(n_agents,)``).
@@ -145,26 +145,26 @@ def select(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, joint_row,
                                     temperature, epsilon, scratch)
 
 
-@njit(cache=True, inline="always")
-def shares(scheme, rewards, taken_values, out, offset, n):
-    """Each agent's share of the joint value backed up by Eq. 6, into ``out[offset : offset + n]``.
+@njit(cache=True, inline="always", _nrt=False)
+def shares(scheme, rewards, buffer, n):
+    """Each agent's share of the joint value backed up by Eq. 6, into ``buffer[n : 2 n]``.
 
     ``equal``: ``1 / n``. ``reward``: ``|r_i| / sum_j |r_j|``. ``q``:
-    ``|Q_i(s, a_i)| / sum_j |Q_j(s, a_j)|`` (``taken_values``). Magnitudes keep every
-    share in ``[0, 1]`` with a sum of 1 whatever the signs; when the denominator is 0 the
-    shares are equal.
+    ``|Q_i(s, a_i)| / sum_j |Q_j(s, a_j)|``, with the values of the actions taken in
+    ``buffer[2 n : 3 n]``. Magnitudes keep every share in ``[0, 1]`` with a sum of 1
+    whatever the signs; when the denominator is 0 the shares are equal.
     """
     total = 0.0
     for i in range(n):
         if scheme == SHARE_REWARD:
-            out[offset + i] = abs(rewards[i])
+            buffer[n + i] = abs(rewards[i])
         elif scheme == SHARE_Q:
-            out[offset + i] = abs(taken_values[i])
+            buffer[n + i] = abs(buffer[2 * n + i])
         else:
-            out[offset + i] = 0.0
-        total += out[offset + i]
+            buffer[n + i] = 0.0
+        total += buffer[n + i]
     for i in range(n):
-        out[offset + i] = 1.0 / n if total == 0.0 else out[offset + i] / total
+        buffer[n + i] = 1.0 / n if total == 0.0 else buffer[n + i] / total
 
 
 @njit(cache=True)
@@ -173,7 +173,7 @@ def scratch_size(n_joint_actions, n_actions):
     return max(n_joint_actions, np.max(n_actions), 3 * len(n_actions))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", _nrt=False)
 def update(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, joint_row, ind_rows, actions, rewards,
            global_reward, next_coordinated, next_joint_row, next_ind_rows, terminated, alpha, gamma, share_scheme,
            temperature, scratch):
@@ -213,7 +213,7 @@ def update(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, joint_row,
     if not terminated and next_coordinated:
         for i in range(n_agents):
             scratch[2 * n_agents + i] = ind_flat[ind_rows[i] * n_agents + i, actions[i]]
-        shares(share_scheme, rewards, scratch[2 * n_agents :], scratch, n_agents, n_agents)
+        shares(share_scheme, rewards, scratch, n_agents)
         joint_max = _row_max(joint_q, next_joint_row, joint_q.shape[1])
         for i in range(n_agents):
             scratch[i] = rewards[i] + gamma * scratch[n_agents + i] * joint_max

@@ -381,10 +381,11 @@ class TabularLearners:
         if starts is None:
             starts = np.empty((0, model.state_size), dtype=np.int64)
         run_episodes = engine.episode_runner(model.reset, model.step, model.index)
-        run_episodes(model.data, model.state_size, starts, n_episodes, max_steps, env_rng, rng, self._joint_q,
-                     self._ind_flat, self._joint_w, self._ind_w, self.n_actions, self._index_coordinated,
-                     self._index_row, mode, self.temperature, self.epsilon, learn, self.alpha, self.gamma,
-                     kernels.SHARE_SCHEMES[self.shares], stats["steps"], stats["returns"], stats["terminated"])
+        work = engine.workspace(model.state_size, self.n_actions, self._n_joint_actions)
+        run_episodes(model.data, starts, n_episodes, max_steps, env_rng, rng, self._joint_q, self._ind_flat,
+                     self._joint_w, self._ind_w, self.n_actions, self._index_coordinated, self._index_row, mode,
+                     self.temperature, self.epsilon, learn, self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares],
+                     work, stats["steps"], stats["returns"], stats["terminated"])
 
     def _run_python_episode(self, env, seed, options, mode, rng, learn, max_steps, stats, episode):
         """One episode through the ParallelEnv API (the generic loop); fills ``stats[episode]``."""
