@@ -4,17 +4,20 @@
                             [--repeats 5] [--eval-cap 1000] [--methods IL,MDP,sparse,manual,optimal]
                             [--seed 0] [--out results] [--workers N] [--backend local|ray]
                             [--ray-address A] [--quiet]
-    pursuit-bench sensitivity [same options] [--initial-q 0,-10,10]
+    pursuit-bench sensitivity [same options] [--initial-q 0,-10,10] [--relocate-on-collision true,false]
+
+``sensitivity`` varies one open choice at a time from the default protocol.
 """
 
 import argparse
+import dataclasses
 import importlib.util
 import sys
 import time
 from pathlib import Path
 
 from benchmarks import protocol as protocol_module
-from benchmarks.runner import BenchError, check_ray, run_all
+from benchmarks.runner import BenchError, check_out, check_ray, run_all
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,6 +52,21 @@ def _floats(text):
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
+def _booleans(text):
+    values = {"true": True, "false": False}
+    try:
+        return tuple(values[v.strip().lower()] for v in text.split(","))
+    except KeyError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated true/false, got {text!r}") from None
+
+
+# The open choices `sensitivity` varies: protocol field -> (option, how a value is shown).
+CHOICES = {
+    "initial_q": ("--initial-q", lambda v: f"{v:g}"),
+    "relocate_on_collision": ("--relocate-on-collision", lambda v: str(v).lower()),
+}
+
+
 def _parser():
     parser = _Parser(prog="pursuit-bench", description="Reproduce Kok & Vlassis' pursuit experiments.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -75,6 +93,9 @@ def _parser():
         if name == "sensitivity":
             command.add_argument("--initial-q", type=_floats, default=(0.0, -10.0, 10.0),
                                  help="initial Q-values to compare (comma-separated)")
+            command.add_argument("--relocate-on-collision", type=_booleans, default=(True, False),
+                                 help="collision rules to compare: relocate the colliding predators (true) or send "
+                                      "them back (false)")
     return parser
 
 
@@ -104,17 +125,31 @@ def reproduce(args, protocol, out):
     return summary
 
 
-def sensitivity(args, protocols):
-    """The protocol once per initial Q-value, each in ``out/initial_q=<v>``; a comparison table."""
+def sensitivity_variants(args):
+    """``{directory name: protocol}``: the default protocol, then one variant per non-default
+    value of each open choice (:data:`CHOICES`), the other choices at their defaults."""
+    base = _protocol(args)
+    variants = {"default": base}
+    for field, (option, show) in CHOICES.items():
+        for value in getattr(args, field):
+            variant = _protocol(args, **{field: value})
+            if variant != base:
+                variants[f"{field}={show(value)}"] = variant
+    return variants
+
+
+def sensitivity(args, variants):
+    """Run (or resume) each variant in ``out/<name>``; a table of final capture times, ``sensitivity.md``."""
     from benchmarks.report import LABELS
     from benchmarks.runner import write_atomic
 
-    rows = ["| initial Q | " + " | ".join(LABELS[m] for m in args.methods) + " |",
-            "|---|" + "---|" * len(args.methods)]
-    for protocol in protocols:
-        summary = reproduce(args, protocol, args.out / f"initial_q={protocol.initial_q:g}")
+    rows = ["| choice | value | " + " | ".join(LABELS[m] for m in args.methods) + " |",
+            "|---|---|" + "---|" * len(args.methods)]
+    for name, protocol in variants.items():
+        summary = reproduce(args, protocol, args.out / name)
         cells = [f"{summary['methods'][m]['final_capture_time']:.2f}" for m in args.methods]
-        rows.append(f"| {protocol.initial_q:g} | " + " | ".join(cells) + " |")
+        choice, _, value = name.partition("=")
+        rows.append(f"| {choice} | {value} | " + " | ".join(cells) + " |")
     table = "\n".join(rows) + "\n"
     write_atomic(args.out / "sensitivity.md", table.encode())
     print(table, end="")
@@ -124,18 +159,17 @@ def main(argv=None):
     try:
         args = _parser().parse_args(argv)
         # Every argument is checked before anything starts or is written.
-        if args.command == "reproduce":
-            protocols = [_protocol(args)]
-        else:
-            protocols = [_protocol(args, initial_q=q) for q in args.initial_q]
+        variants = {"": _protocol(args)} if args.command == "reproduce" else sensitivity_variants(args)
         if importlib.util.find_spec("matplotlib") is None:
             raise BenchError('the report needs matplotlib: pip install "sparse-pursuit[bench]"')
         if args.backend == "ray":
             check_ray(args.ray_address)
+        for name, protocol in variants.items():
+            check_out(args.out / name, protocol)  # every setting's --out before any runs
         if args.command == "reproduce":
-            reproduce(args, protocols[0], args.out)
+            reproduce(args, variants[""], args.out)
         else:
-            sensitivity(args, protocols)
+            sensitivity(args, variants)
     except BenchError as error:
         print(f"pursuit-bench: error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2

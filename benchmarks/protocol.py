@@ -50,6 +50,8 @@ class Protocol:
     """Initial value of every table entry (the paper does not say; 0 here)."""
     coordination_distance: int = 2
     """Distance of the sparse learners' coordination predicate (the paper's 2)."""
+    relocate_on_collision: bool = True
+    """The game's collision rule (``PredatorPreyEnv(relocate_on_collision=...)``; the paper does not say)."""
 
     def validate(self):
         for name in ("episodes", "runs", "eval_every", "starts", "repeats", "eval_cap"):
@@ -58,6 +60,8 @@ class Protocol:
                 raise ValueError(f"--{name.replace('_', '-')} must be a positive integer, got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"--seed must be a non-negative integer, got {self.seed!r}")
+        if not isinstance(self.relocate_on_collision, bool):
+            raise ValueError(f"--relocate-on-collision must be true or false, got {self.relocate_on_collision!r}")
         if not math.isfinite(self.initial_q):
             raise ValueError(f"--initial-q must be a finite number, got {self.initial_q!r}")
         if self.episodes % self.eval_every:
@@ -72,6 +76,10 @@ class Protocol:
     def eval_episodes(self):
         """Training episode counts at which the policy is evaluated: 0, eval_every, ..., episodes."""
         return np.arange(0, self.episodes + 1, self.eval_every)
+
+    def make_env(self):
+        """The game this protocol plays."""
+        return PredatorPreyEnv(relocate_on_collision=self.relocate_on_collision)
 
     def as_dict(self):
         return {**dataclasses.asdict(self), "methods": list(self.methods)}
@@ -89,17 +97,18 @@ def start_positions(protocol):
     return starts
 
 
-@functools.lru_cache(maxsize=1)
-def optimal_solution():
-    """``(model, policy)``: the exact model of the default game and its fewest-steps policy (once per process)."""
-    model = transition_model(PredatorPreyEnv())
+@functools.lru_cache(maxsize=2)
+def optimal_solution(relocate_on_collision=True):
+    """``(model, policy)``: the exact model of the default game (under either collision rule)
+    and its fewest-steps policy, once per process."""
+    model = transition_model(PredatorPreyEnv(relocate_on_collision=relocate_on_collision))
     return model, planning.min_steps_policy(model).policy
 
 
 def exact_capture_time(protocol):
     """The optimal policy's exact expected capture time from the protocol's fixed starts."""
-    model, policy = optimal_solution()
-    env = PredatorPreyEnv()
+    model, policy = optimal_solution(protocol.relocate_on_collision)
+    env = protocol.make_env()
     indices = []
     for start in start_positions(protocol):
         env.reset(options=start)
@@ -118,7 +127,7 @@ def make_learner(method, env, protocol, seed):
         d = protocol.coordination_distance
         return SparseTabularLearners(env, coordinated=lambda s: close_to_coordinate(s, distance=d), **common)
     if method == "optimal":
-        model, policy = optimal_solution()
+        model, policy = optimal_solution(protocol.relocate_on_collision)
         return MDPLearners.from_joint_actions(env, joint_action_table(model, policy), **common)
     return MDPLearners.from_joint_actions(env, manual_policy_table(env), **common)
 
@@ -134,7 +143,7 @@ def run(protocol, method, run_index):
     began = time.perf_counter()
     seeds = np.random.SeedSequence(protocol.seed, spawn_key=(_METHOD_KEYS[method], run_index))
     learner_seed, eval_seed = (int(s.generate_state(1)[0]) for s in seeds.spawn(2))
-    env = PredatorPreyEnv()
+    env = protocol.make_env()
     learner = make_learner(method, env, protocol, learner_seed)
     starts = start_positions(protocol)
     points = protocol.eval_episodes if method not in FIXED_POLICIES else protocol.eval_episodes[:1]

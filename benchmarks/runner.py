@@ -29,9 +29,29 @@ class BenchError(Exception):
     """A user error: reported as one line, exit status 2, nothing written half."""
 
 
+def check_out(out, protocol):
+    """Refuse an ``out`` that holds results of another protocol (reads only; an absent ``out`` passes)."""
+    out = Path(out)
+    stored = out / "protocol.json"
+    if not stored.exists():
+        return
+    wanted = protocol.as_dict()
+    try:
+        existing = json.loads(stored.read_text())
+    except (OSError, ValueError):  # ValueError: json.JSONDecodeError, UnicodeDecodeError
+        existing = None
+    if existing != wanted:
+        differing = sorted(k for k in wanted if existing.get(k) != wanted[k]) if isinstance(existing, dict) else []
+        raise BenchError(
+            f"--out {out} holds results of different arguments ({', '.join(differing) or 'unreadable protocol.json'});"
+            " use another --out or delete it"
+        )
+
+
 def prepare_out(out, protocol):
     """Create ``out`` (or check it holds the same protocol) and return its ``runs`` directory."""
     out = Path(out)
+    check_out(out, protocol)
     try:
         (out / "runs").mkdir(parents=True, exist_ok=True)
         probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
@@ -39,20 +59,8 @@ def prepare_out(out, protocol):
     except OSError as error:
         raise BenchError(f"--out {out}: not writable ({error.strerror or error})") from None
     stored = out / "protocol.json"
-    wanted = protocol.as_dict()
-    if stored.exists():
-        try:
-            existing = json.loads(stored.read_text())
-        except (OSError, ValueError):  # ValueError: json.JSONDecodeError, UnicodeDecodeError
-            existing = None
-        if existing != wanted:
-            differing = sorted(k for k in wanted if existing.get(k) != wanted[k]) if isinstance(existing, dict) else []
-            raise BenchError(
-                f"--out {out} holds results of different arguments ({', '.join(differing) or 'unreadable protocol.json'});"
-                " use another --out or delete it"
-            )
-    else:
-        write_atomic(stored, json.dumps(wanted, indent=2).encode())
+    if not stored.exists():
+        write_atomic(stored, json.dumps(protocol.as_dict(), indent=2).encode())
     return out / "runs"
 
 

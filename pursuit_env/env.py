@@ -41,7 +41,9 @@ Terminated on capture; truncated after ``max_cycles`` steps (default 100,000).
 ### Arguments
 ``grid_size=10, n_predators=2, capture_reward=37.5, collision_reward=-50.0,
 failed_capture_reward=-5.0, step_reward=-1.0, prey_stay_probability=0.2,
-max_cycles=100_000, render_mode=None``.
+max_cycles=100_000, render_mode=None, relocate_on_collision=True``. The last is a rule the
+paper leaves open: colliding predators are placed on random free cells (``True``) or go
+back to the cells they came from (``False``).
 
 ### References
 J. R. Kok and N. Vlassis, "Sparse Tabular Multiagent Q-learning", 2004.
@@ -86,6 +88,7 @@ class PredatorPreyEnv(ParallelEnv):
         prey_stay_probability=0.2,
         max_cycles=100_000,
         render_mode=None,
+        relocate_on_collision=True,
     ):
         if isinstance(grid_size, bool) or not isinstance(grid_size, Integral) or grid_size < 3:
             raise ValueError(f"grid_size must be an integer >= 3, got {grid_size!r}")
@@ -107,6 +110,8 @@ class PredatorPreyEnv(ParallelEnv):
             raise ValueError(f"prey_stay_probability must be a number in [0, 1], got {prey_stay_probability!r}")
         if isinstance(max_cycles, bool) or not isinstance(max_cycles, Integral) or max_cycles < 1:
             raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
+        if not isinstance(relocate_on_collision, (bool, np.bool_)):
+            raise ValueError(f"relocate_on_collision must be True or False, got {relocate_on_collision!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
 
@@ -118,6 +123,7 @@ class PredatorPreyEnv(ParallelEnv):
         self.step_reward = float(step_reward)
         self.prey_stay_probability = float(prey_stay_probability)
         self.max_cycles = int(max_cycles)
+        self.relocate_on_collision = bool(relocate_on_collision)
         self._reward_values = (self.capture_reward, self.collision_reward, self.failed_capture_reward, self.step_reward)
         # outcome_rewards[event][failed + 1][agent]: rules.local_reward of every outcome of
         # rules.step, evaluated once (the compiled and exact models take the same table);
@@ -196,7 +202,8 @@ class PredatorPreyEnv(ParallelEnv):
             a0, a1 = self._validated_actions(actions)
         prey, p0, p1 = self._cells
         event, failed, prey, p0, p1 = rules.step(
-            prey, p0, p1, a0, a1, self.np_random, self._neighbors, self.grid_size, self.prey_stay_probability
+            prey, p0, p1, a0, a1, self.np_random, self._neighbors, self.grid_size, self.prey_stay_probability,
+            self.relocate_on_collision,
         )
         self._cells = (prey, p0, p1)
         self._cycles += 1
@@ -251,7 +258,8 @@ class PredatorPreyEnv(ParallelEnv):
         """
         from pursuit_env.model import compiled_model
 
-        key = (self.grid_size, self.prey_stay_probability, self.max_cycles, self._reward_values)
+        key = (self.grid_size, self.prey_stay_probability, self.max_cycles, self._reward_values,
+               self.relocate_on_collision)
         if self._model_cache is None or self._model_cache[0] != key:
             self._model_cache = (key, compiled_model(self))
         return self._model_cache[1]

@@ -14,7 +14,8 @@ n_states)``) holds the steps where no predator is relocated: the predators' move
 the configuration the prey moves from, and the prey's move leads to at most 5 states.
 A relocation leads to (nearly) every state, so it is not spelled out per row: the
 configuration before the prey's move is then drawn from one of ``n_mixtures`` shared
-distributions, and ``mixtures[k]`` (CSR ``(n_mixtures, n_states)``, each row a
+distributions (with ``relocate_on_collision=False`` a collision is an ordinary step
+from the unchanged configuration), and ``mixtures[k]`` (CSR ``(n_mixtures, n_states)``, each row a
 distribution) is the distribution of the next state that follows from it. Mixture 0:
 after a collision (the pair uniform over all valid pairs); mixture ``c`` for ``c`` in
 ``1 .. n_cells - 1``: predator_0 relocated after a failed capture, predator_1 at
@@ -98,7 +99,7 @@ def transition_model(env=None, **kwargs):
     ``env``: a :class:`~pursuit_env.env.PredatorPreyEnv` whose parameters to use, or
     ``None`` to build one from ``kwargs`` (``grid_size=10, capture_reward=37.5,
     collision_reward=-50.0, failed_capture_reward=-5.0, step_reward=-1.0,
-    prey_stay_probability=0.2``), validated as the env's constructor validates them.
+    prey_stay_probability=0.2, relocate_on_collision=True``), validated as the env's constructor validates them.
     """
     if env is None:
         env = PredatorPreyEnv(**kwargs)
@@ -132,8 +133,13 @@ def transition_model(env=None, **kwargs):
 
     n_rows = n_states * n_actions
     rows = np.arange(n_rows)
+    collision = event == rules.COLLISION
+    if not env.relocate_on_collision:
+        # The colliding predators go back where they came from: an ordinary step.
+        pre0[collision] = np.repeat(r0, n_actions)[collision]
+        pre1[collision] = np.repeat(r1, n_actions)[collision]
     # Ordinary steps: the configuration before the prey's move is (pre0, pre1).
-    plain = event == rules.NONE
+    plain = (event == rules.NONE) | (collision & (not env.relocate_on_collision))
     before = sp.csr_matrix(
         (np.ones(int(plain.sum())), (rows[plain], index_of[pre0[plain], pre1[plain]])), shape=(n_rows, n_states)
     )
@@ -141,10 +147,10 @@ def transition_model(env=None, **kwargs):
 
     # Relocations: mixture 0 after a collision, 1..n_cells-1 / n_cells..2n_cells-2 after a failed
     # capture of predator_0 / predator_1, indexed by the other predator's cell.
-    collision = event == rules.COLLISION
     fail = event == rules.FAILED_CAPTURE
     mixture_of = np.full(n_rows, -1, dtype=np.int64)
-    mixture_of[collision] = 0
+    if env.relocate_on_collision:
+        mixture_of[collision] = 0
     fail0 = fail & (failed == 0)
     fail1 = fail & (failed == 1)
     mixture_of[fail0] = pre1[fail0]
@@ -173,7 +179,8 @@ def transition_model(env=None, **kwargs):
         event=event.astype(np.int8),
         parameters=dict(grid_size=g, capture_reward=env.capture_reward, collision_reward=env.collision_reward,
                         failed_capture_reward=env.failed_capture_reward, step_reward=env.step_reward,
-                        prey_stay_probability=env.prey_stay_probability),
+                        prey_stay_probability=env.prey_stay_probability,
+                        relocate_on_collision=env.relocate_on_collision),
     )
 
 

@@ -56,9 +56,10 @@ def reset(state, rng, data):
 
 @njit(inline="always")
 def step(state, actions, rng, data, rewards_out):
-    neighbors, grid_size, stay_probability, outcome_rewards = data[:4]
+    neighbors, grid_size, stay_probability, outcome_rewards, _, relocate_on_collision = data
     event, failed, prey, p0, p1 = rules.step(
-        state[0], state[1], state[2], actions[0], actions[1], rng, neighbors, grid_size, stay_probability
+        state[0], state[1], state[2], actions[0], actions[1], rng, neighbors, grid_size, stay_probability,
+        relocate_on_collision,
     )
     state[0] = prey
     state[1] = p0
@@ -85,7 +86,8 @@ def compiled_model(env):
     outcome_rewards = np.array(env.outcome_rewards)
     relative = np.array([[rules.relative_cell(cell, prey, g) for cell in range(n_cells)] for prey in range(n_cells)],
                         dtype=np.int64)
-    data = (np.array(env._neighbors, dtype=np.int64), g, env.prey_stay_probability, outcome_rewards, relative)
+    data = (np.array(env._neighbors, dtype=np.int64), g, env.prey_stay_probability, outcome_rewards, relative,
+            env.relocate_on_collision)
 
     def start_state(options):
         return np.array(env._cells_from_positions(options["positions"]), dtype=np.int64)

@@ -75,19 +75,22 @@ def random_start(rng, n_cells):
 
 
 @register_jitable
-def move_predators(prey, p0, p1, a0, a1, rng, neighbors, grid_size):
+def move_predators(prey, p0, p1, a0, a1, rng, neighbors, grid_size, relocate_on_collision=True):
     """Move both predators simultaneously and judge the outcome against ``prey``.
 
     Returns ``(event, failed, p0, p1)``: the event code, the index of the predator
     whose unsupported move onto the prey failed (``-1`` if none), and the predators'
-    new cells after any relocation.
+    new cells after any relocation. Colliding predators are relocated, or with
+    ``relocate_on_collision=False`` go back to the cells they came from.
     """
     n_cells = len(neighbors)
     n0 = neighbors[p0][a0]
     n1 = neighbors[p1][a1]
     if n0 == n1:
         # Collision (both moved there, or one moved onto the other standing still;
-        # two predators swapping cells never meet). Both are relocated.
+        # two predators swapping cells never meet).
+        if not relocate_on_collision:
+            return COLLISION, -1, p0, p1
         r0 = random_cell(rng, n_cells, prey, prey)
         r1 = random_cell(rng, n_cells, prey, r0)
         return COLLISION, -1, r0, r1
@@ -151,12 +154,12 @@ def move_prey(prey, p0, p1, rng, neighbors, stay_probability):
 
 
 @register_jitable
-def step(prey, p0, p1, a0, a1, rng, neighbors, grid_size, stay_probability):
+def step(prey, p0, p1, a0, a1, rng, neighbors, grid_size, stay_probability, relocate_on_collision=True):
     """One whole step of the game: predators move, outcome, then (unless captured) the prey.
 
     Returns ``(event, failed, prey, p0, p1)``; see :func:`move_predators`.
     """
-    event, failed, p0, p1 = move_predators(prey, p0, p1, a0, a1, rng, neighbors, grid_size)
+    event, failed, p0, p1 = move_predators(prey, p0, p1, a0, a1, rng, neighbors, grid_size, relocate_on_collision)
     if event != CAPTURE:
         prey = move_prey(prey, p0, p1, rng, neighbors, stay_probability)
     return event, failed, prey, p0, p1

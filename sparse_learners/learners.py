@@ -396,6 +396,7 @@ class TabularLearners:
         coordinated, row = self._situation(observations, env.state(), rows)
         actions = np.empty(n, dtype=np.int64)
         uniforms = np.empty(n)
+        reward_array = np.empty(n)
         share_scheme = kernels.SHARE_SCHEMES[self.shares]
         steps, episode_return, terminated = 0, 0.0, False
         while True:
@@ -404,7 +405,8 @@ class TabularLearners:
                            rows, uniforms, mode, self.temperature, self.epsilon, actions, self._scratch)
             observations, rewards, terminations, truncations, infos = env.step(self._action_dict(actions))
             steps += 1
-            reward_array = np.array([rewards[agent] for agent in agents], dtype=np.float64)
+            for i, agent in enumerate(agents):
+                reward_array[i] = rewards[agent]
             info = infos[agents[0]]
             global_reward = info["global_reward"] if "global_reward" in info else float(reward_array.sum())
             episode_return += global_reward

@@ -148,7 +148,8 @@ def test_all_changed_arguments_are_named(baseline_copy, capsys):
 
 
 def test_sensitivity_into_results_of_another_initial_q_is_refused(baseline_dir, tmp_path, capsys):
-    # initial_q is part of the protocol: results of initial Q 0 never mix with those of 5.
+    # initial_q is part of the protocol: results of initial Q 0 never mix with those of 5,
+    # and the conflict is found before any setting (here "default") runs.
     out = tmp_path / "sens"
     shutil.copytree(baseline_dir, out / "initial_q=5")
     before = snapshot(out)

@@ -354,25 +354,38 @@ def test_console_script_bad_input_has_exactly_one_stderr_line(tmp_path):
 # -- sensitivity -----------------------------------------------------------------------------------------------
 
 
-def test_sensitivity_writes_one_row_per_initial_q_and_one_directory_per_setting(tmp_path, baseline_dir):
+def test_sensitivity_varies_one_choice_at_a_time_with_one_directory_per_setting(tmp_path, baseline_dir):
     out = tmp_path / "sens"
-    assert bench("sensitivity", *SMALL, "--methods", "sparse", "--initial-q", "0,-5", "--out", out) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["initial_q=-5", "initial_q=0", "sensitivity.md"]
+    assert bench("sensitivity", *SMALL, "--methods", "sparse", "--initial-q", "0,-5",
+                 "--relocate-on-collision", "true,false", "--out", out) == 0
+    names = ["default", "initial_q=-5", "relocate_on_collision=false"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(names + ["sensitivity.md"])
     finals = {}
-    for q, name in ((0.0, "initial_q=0"), (-5.0, "initial_q=-5")):
+    for name, q, relocate in zip(names, (0.0, -5.0, 0.0), (True, True, False)):
         setting = out / name
         for report_file in REPORT_FILES:
             assert (setting / report_file).is_file()
         assert sorted(p.name for p in (setting / "runs").iterdir()) == [f"sparse-{r}.npz" for r in range(RUNS)]
         protocol = json.loads((setting / "protocol.json").read_text())
-        assert protocol["initial_q"] == q and protocol["methods"] == ["sparse"]
+        assert protocol["initial_q"] == q and protocol["relocate_on_collision"] is relocate
+        assert protocol["methods"] == ["sparse"]
         finals[name] = _summary(setting)["methods"]["sparse"]["final_capture_time"]
     assert (out / "sensitivity.md").read_text().splitlines() == [
-        "| initial Q | Sparse Tabular |",
-        "|---|---|",
-        f"| 0 | {finals['initial_q=0']:.2f} |",
-        f"| -5 | {finals['initial_q=-5']:.2f} |",
+        "| choice | value | Sparse Tabular |",
+        "|---|---|---|",
+        f"| default |  | {finals['default']:.2f} |",
+        f"| initial_q | -5 | {finals['initial_q=-5']:.2f} |",
+        f"| relocate_on_collision | false | {finals['relocate_on_collision=false']:.2f} |",
     ]
-    # initial Q 0 is the default protocol: the same curves as the baseline's sparse runs.
-    assert curve_lines(out / "initial_q=0") == curve_lines(baseline_dir, {"sparse"})
-    assert curve_lines(out / "initial_q=-5") != curve_lines(out / "initial_q=0")
+    # The default setting is the default protocol: the same curves as the baseline's sparse runs.
+    assert curve_lines(out / "default") == curve_lines(baseline_dir, {"sparse"})
+    for name in names[1:]:
+        assert curve_lines(out / name) != curve_lines(out / "default")
+
+
+@pytest.mark.parametrize("values", ["yes", "true,maybe", ""])
+def test_bad_collision_rule_is_refused_before_anything_runs(tmp_path, capsys, values):
+    out = tmp_path / "sens"
+    assert bench("sensitivity", *SMALL, "--methods", "manual", "--relocate-on-collision", values, "--out", out) == 2
+    assert "--relocate-on-collision" in one_error_line(capsys.readouterr().err)
+    assert not out.exists()

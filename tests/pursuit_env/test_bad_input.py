@@ -224,6 +224,8 @@ def test_good_positions_variants_are_accepted():
         ({"max_cycles": 10.0}, "max_cycles must be a positive integer"),
         ({"max_cycles": math.inf}, "max_cycles must be a positive integer"),
         ({"max_cycles": True}, "max_cycles must be a positive integer"),
+        ({"relocate_on_collision": 1}, "relocate_on_collision must be True or False, got 1"),
+        ({"relocate_on_collision": "no"}, "relocate_on_collision must be True or False"),
         ({"render_mode": "rgb"}, r"render_mode must be None or one of \['ansi', 'rgb_array', 'human'\], got 'rgb'"),
         ({"render_mode": "Human"}, "render_mode must be None or one of"),
         ({"render_mode": 1}, "render_mode must be None or one of"),

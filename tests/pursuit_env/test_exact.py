@@ -102,7 +102,8 @@ def exact_row(env, state, a0, a1):
     neighbors = env._neighbors
 
     def fn(rng):
-        event, _, prey, p0, p1 = rules.step(0, r0, r1, a0, a1, rng, neighbors, g, env.prey_stay_probability)
+        event, _, prey, p0, p1 = rules.step(0, r0, r1, a0, a1, rng, neighbors, g, env.prey_stay_probability,
+                                            env.relocate_on_collision)
         return TERMINAL if event == rules.CAPTURE else rules.state_index(prey, p0, p1, g)
 
     return enumerate_draws(fn, g * g, env.prey_stay_probability)
@@ -247,8 +248,10 @@ def test_relocation_rows_match_move_predators():
         assert_same_distribution(dict(zip(row.indices.tolist(), row.data.tolist())), want)
 
 
-def test_every_row_equals_the_exact_enumeration_on_a_3x3_grid():
-    env = PredatorPreyEnv(grid_size=3, prey_stay_probability=0.3, capture_reward=10.0, collision_reward=-7.0)
+@pytest.mark.parametrize("relocate_on_collision", [True, False])
+def test_every_row_equals_the_exact_enumeration_on_a_3x3_grid(relocate_on_collision):
+    env = PredatorPreyEnv(grid_size=3, prey_stay_probability=0.3, capture_reward=10.0, collision_reward=-7.0,
+                          relocate_on_collision=relocate_on_collision)
     model = exact.transition_model(env)
     for s in range(model.n_states):
         for a in range(model.n_actions):

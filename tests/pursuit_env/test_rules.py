@@ -187,6 +187,31 @@ def test_collision(p0, p1, a0, a1):
     assert pos[P0] != prey and pos[P1] != prey and pos[P0] != pos[P1]
 
 
+@pytest.mark.parametrize(
+    "p0, p1, a0, a1",
+    [
+        ((2, 2), (4, 2), RIGHT, LEFT),  # both move into (3, 2)
+        ((2, 2), (3, 2), RIGHT, STAY),  # predator_0 walks into a standing predator_1
+        ((6, 7), (8, 7), RIGHT, LEFT),  # both move onto the prey at (7, 7)
+    ],
+)
+def test_collision_without_relocation_sends_both_back(p0, p1, a0, a1):
+    """relocate_on_collision=False: the colliding predators stand where they came from,
+    with the collision reward, and no random cell is drawn (the prey's draw is the only one)."""
+    prey = (7, 7)
+    env = PredatorPreyEnv(prey_stay_probability=1.0, relocate_on_collision=False)
+    start(env, prey, p0, p1, seed=7)
+    before = env.np_random.bit_generator.state
+    _, rewards, _, _, infos = step(env, a0, a1)
+    assert rewards == {P0: -50.0, P1: -50.0}
+    assert infos[P0]["event"] == "collision"
+    assert env.positions == {"prey": prey, P0: p0, P1: p1}
+    replay = np.random.default_rng()
+    replay.bit_generator.state = before
+    replay.random()  # the prey's one draw
+    assert env.np_random.bit_generator.state == replay.bit_generator.state
+
+
 def test_collision_relocation_reaches_every_free_cell_and_never_overlaps():
     env = PredatorPreyEnv(prey_stay_probability=1.0)
     prey = (7, 7)

@@ -272,11 +272,13 @@ def test_evaluate_given_starts_with_repeats_agree(evaluated_learner, max_steps):
     assert len(set(steps.tolist())) > 1
 
 
-def test_compiled_model_agrees_with_the_env_step_by_step():
+@pytest.mark.parametrize("relocate_on_collision", [True, False])
+def test_compiled_model_agrees_with_the_env_step_by_step(relocate_on_collision):
     """From the same generator state the model and the ParallelEnv play the same game:
     cells, rewards, termination and the state index, over many random steps on a small
-    grid (where captures, collisions and failed captures all happen)."""
-    env = PredatorPreyEnv(grid_size=4, max_cycles=10_000)
+    grid (where captures, collisions and failed captures all happen), under either
+    collision rule."""
+    env = PredatorPreyEnv(grid_size=4, max_cycles=10_000, relocate_on_collision=relocate_on_collision)
     model = env.compiled_model()
     g = env.grid_size
     assert model.n_states == env.n_states and list(model.n_actions) == [5, 5] and model.max_steps == 10_000
@@ -309,6 +311,21 @@ def test_compiled_model_agrees_with_the_env_step_by_step():
         assert model.index(state, model.data) == env.state_index(env.state())
     assert set(events) == {None, "capture", "collision", "failed_capture"}, events
     assert model_rng.bit_generator.state == env.np_random.bit_generator.state
+
+
+def test_the_collision_rule_reaches_the_engine():
+    """The same seeds learn different tables under the two collision rules, and the engine
+    still equals the generic loop under the non-default one."""
+    tables = {}
+    for relocate in (True, False):
+        for backend in ("compiled", "python"):
+            env = PredatorPreyEnv(max_cycles=MAX_CYCLES, relocate_on_collision=relocate)
+            learner = MDPLearners(env, seed=SEED)
+            learner.learn(env, 20, backend=backend)
+            tables[relocate, backend] = learner._joint_q.copy()
+    assert np.array_equal(tables[False, "compiled"], tables[False, "python"])
+    assert np.array_equal(tables[True, "compiled"], tables[True, "python"])
+    assert not np.array_equal(tables[True, "compiled"], tables[False, "compiled"])
 
 
 def test_compiled_model_start_state():
