@@ -139,6 +139,7 @@ class PredatorPreyEnv(ParallelEnv):
         self.agents = []
         self.n_states = rules.n_states(self.grid_size)
         self._neighbors = rules.neighbor_table(self.grid_size)
+        self._neighbor_array = np.array(self._neighbors, dtype=np.int64)
         self.state_space = spaces.MultiDiscrete([self.grid_size] * 2 * self.n_predators, dtype=np.int64)
         self.observation_spaces = {
             agent: spaces.MultiDiscrete([self.grid_size] * 2 * self.n_predators, dtype=np.int64)
@@ -153,6 +154,13 @@ class PredatorPreyEnv(ParallelEnv):
         self._cycles = 0
         self._window = None
         self._model_cache = None
+        self._stream_of = None  # the np_random that _stream addresses (see step)
+        self._stream = None
+
+    def __getstate__(self):
+        # Copies and pickles drop the addresses of np_random's state (see step): a copy's
+        # generator is another object, at another address.
+        return {**self.__dict__, "_stream_of": None, "_stream": None}
 
     # -- spaces (the same objects every call, as the PettingZoo API test requires) --
     def observation_space(self, agent):
@@ -200,9 +208,12 @@ class PredatorPreyEnv(ParallelEnv):
                 a0, a1 = self._validated_actions(actions)
         else:
             a0, a1 = self._validated_actions(actions)
+        if self.np_random is not self._stream_of:
+            self._stream = rules.bit_generator_addresses(self.np_random)
+            self._stream_of = self.np_random  # keeps the addressed state alive
         prey, p0, p1 = self._cells
-        event, failed, prey, p0, p1 = rules.step(
-            prey, p0, p1, a0, a1, self.np_random, self._neighbors, self.grid_size, self.prey_stay_probability,
+        event, failed, prey, p0, p1, x0, y0, x1, y1 = rules.play_step(
+            prey, p0, p1, a0, a1, *self._stream, self._neighbor_array, self.grid_size, self.prey_stay_probability,
             self.relocate_on_collision,
         )
         self._cells = (prey, p0, p1)
@@ -211,7 +222,7 @@ class PredatorPreyEnv(ParallelEnv):
         r0, r1, global_reward, event_name = self._outcomes[event][failed + 1]
         terminated = event == _CAPTURE
         truncated = not terminated and self._cycles >= self.max_cycles
-        observations = self._observations()
+        observations = {n0: np.array((x0, y0, x1, y1)), n1: np.array((x1, y1, x0, y0))}
         rewards = {n0: r0, n1: r1}
         terminations = {n0: terminated, n1: terminated}
         truncations = {n0: truncated, n1: truncated}
@@ -293,11 +304,11 @@ class PredatorPreyEnv(ParallelEnv):
 
     # -- helpers --
     def _observations(self):
+        """Both observations of the current cells (``step`` builds them the same way from
+        ``rules.play_step``'s positions)."""
         prey, p0, p1 = self._cells
-        g = self.grid_size
-        r0 = rules.relative_cell(p0, prey, g)
-        r1 = rules.relative_cell(p1, prey, g)
-        x0, y0, x1, y1 = r0 % g, r0 // g, r1 % g, r1 // g
+        x0, y0 = rules.relative_position(p0, prey, self.grid_size)
+        x1, y1 = rules.relative_position(p1, prey, self.grid_size)
         n0, n1 = self.possible_agents
         # np.array of Python ints is int64 on every platform numpy 2 supports.
         return {n0: np.array((x0, y0, x1, y1)), n1: np.array((x1, y1, x0, y0))}

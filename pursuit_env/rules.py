@@ -3,17 +3,24 @@
 Every entity is a *cell* ``y * grid_size + x`` on the torus, with ``x`` the column
 (``right`` is ``+x``) and ``y`` the row (``up`` is ``-y``; row 0 is drawn on top).
 Randomness comes only from a ``numpy.random.Generator`` passed in, and only
-through ``rng.random()``, so that the interpreted call (the ParallelEnv) and the
-compiled call (the learning engine) consume the same stream in the same order and
-produce identical games.
+through ``rng.random()``, so that every caller (the ParallelEnv, the learning engine's
+compiled model, the tests' interpreted calls) consumes the same stream in the same order
+and produces identical games.
 
 The functions are plain Python in the subset numba compiles. ``register_jitable``
-leaves them plain Python when called from Python (no dispatch cost) and lets numba
-compile them inline when they are called from ``numba.njit`` code; there is no second
-copy of any rule.
+leaves them plain Python when called from Python and lets numba compile them inline
+when they are called from ``numba.njit`` code; there is no second copy of any rule.
+The ParallelEnv steps through :func:`play_step`, the same functions compiled (cached on
+disk with this file, so an edit here recompiles them).
 """
 
-from numba.extending import register_jitable
+import ctypes
+
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.experimental import jitclass
+from numba.extending import intrinsic, register_jitable
 
 # Actions.
 STAY, UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3, 4
@@ -138,7 +145,7 @@ def move_prey(prey, p0, p1, rng, neighbors, stay_probability):
     if n_free == 0:
         return prey
     choice = int((u - stay_probability) / (1.0 - stay_probability) * n_free)
-    # The choice-th free neighbour (unrolled: this is the hot loop of the interpreted env).
+    # The choice-th free neighbour, unrolled.
     if up_free:
         if choice == 0:
             return up
@@ -195,6 +202,13 @@ def relative_cell(cell, prey, grid_size):
 
 
 @register_jitable
+def relative_position(cell, prey, grid_size):
+    """``(dx, dy)``: the column and row of :func:`relative_cell`."""
+    r = relative_cell(cell, prey, grid_size)
+    return r % grid_size, r // grid_size
+
+
+@register_jitable
 def relative_index(r0, r1, n_cells):
     """Index in ``0 .. (n_cells - 1) * (n_cells - 2) - 1`` of the relative cells ``(r0, r1)``.
 
@@ -229,3 +243,59 @@ def n_states(grid_size):
     """Number of reachable states: ``(n - 1) * (n - 2)`` for ``n = grid_size**2`` cells."""
     n_cells = grid_size * grid_size
     return (n_cells - 1) * (n_cells - 2)
+
+
+# -- the ParallelEnv's compiled step --------------------------------------------------------
+
+
+def bit_generator_addresses(generator):
+    """``(next_double, state)``: addresses of a ``numpy.random.Generator``'s C function that
+    :meth:`~numpy.random.Generator.random` calls and of the state it advances (numpy's
+    ctypes interface). Valid while ``generator`` lives."""
+    try:
+        interface = generator.bit_generator.ctypes
+    except AttributeError:
+        raise TypeError(f"np_random must be a numpy.random.Generator, got {type(generator).__name__}") from None
+    return ctypes.cast(interface.next_double, ctypes.c_void_p).value, interface.state_address
+
+
+@intrinsic
+def _call_next_double(typingctx, function, state):
+    """``((double (*)(void *)) function)((void *) state)``."""
+
+    def codegen(context, builder, signature, args):
+        function_type = ir.FunctionType(ir.DoubleType(), [cgutils.voidptr_t])
+        pointer = builder.inttoptr(args[0], function_type.as_pointer())
+        return builder.call(pointer, [builder.inttoptr(args[1], cgutils.voidptr_t)])
+
+    return types.float64(types.uintp, types.uintp), codegen
+
+
+@jitclass([("next_double", types.uintp), ("state", types.uintp)])
+class _BitGeneratorStream:
+    """What the rules need of a Generator, ``random()``, drawn as the Generator itself draws it."""
+
+    def __init__(self, next_double, state):
+        self.next_double = next_double
+        self.state = state
+
+    def random(self):
+        return _call_next_double(self.next_double, self.state)
+
+
+@njit(cache=True)
+def play_step(prey, p0, p1, a0, a1, next_double, state, neighbors, grid_size, stay_probability,
+              relocate_on_collision):
+    """:func:`step` compiled, for a call from Python; also returns the predators' :func:`relative_position`.
+
+    ``(next_double, state)`` are :func:`bit_generator_addresses` of the Generator to draw
+    from: the draws, and the Generator's state afterwards, are those of :func:`step` with
+    that Generator. ``neighbors``: int64 ``(grid_size**2, 5)``. Returns ``(event, failed,
+    prey, p0, p1, dx0, dy0, dx1, dy1)``. A compiled call costs half an interpreted
+    :func:`step` (docs/performance.md).
+    """
+    event, failed, prey, p0, p1 = step(prey, p0, p1, a0, a1, _BitGeneratorStream(next_double, state), neighbors,
+                                       grid_size, stay_probability, relocate_on_collision)
+    dx0, dy0 = relative_position(p0, prey, grid_size)
+    dx1, dy1 = relative_position(p1, prey, grid_size)
+    return event, failed, prey, p0, p1, dx0, dy0, dx1, dy1

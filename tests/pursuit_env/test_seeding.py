@@ -1,8 +1,12 @@
 """Seeding: the same seed reproduces whole runs (across resets), different seeds differ,
 a reset without a seed continues the stream, and every view of the game shares it."""
 
+import copy
+import pickle
+
 import numba
 import numpy as np
+import pytest
 from gymnasium.utils import seeding
 
 from pursuit_env import PredatorPreyEnv, PredatorPreyJointEnv, rules
@@ -172,3 +176,84 @@ def test_compiled_rules_replay_the_interpreted_env():
         assert env._cells == tuple(out[t, 2:].tolist()), t
         events.add(infos[P0]["event"])
     assert {"collision", "failed_capture", None} <= events
+
+
+@pytest.mark.parametrize("bit_generator", [np.random.PCG64, np.random.MT19937, np.random.Philox, np.random.SFC64])
+@pytest.mark.parametrize("grid_size, relocate_on_collision", [(4, True), (4, False), (10, True)])
+def test_play_step_is_the_interpreted_step(bit_generator, grid_size, relocate_on_collision):
+    """The ParallelEnv's compiled entry point draws what ``rules.step`` interpreted draws from
+    a Generator of any bit generator, returns its result, and leaves the Generator in the same
+    state; its positions are ``rules.relative_position``."""
+    g = grid_size
+    neighbors = rules.neighbor_table(g)
+    neighbor_array = np.array(neighbors, dtype=np.int64)
+    interpreted, compiled = np.random.Generator(bit_generator(9)), np.random.Generator(bit_generator(9))
+    addresses = rules.bit_generator_addresses(compiled)
+    choices = np.random.default_rng(2)
+    events = set()
+    prey, p0, p1 = rules.random_start(choices, g * g)
+    for _ in range(3000):
+        a0, a1 = (int(a) for a in choices.integers(0, 5, size=2))
+        expected = rules.step(prey, p0, p1, a0, a1, interpreted, neighbors, g, 0.2, relocate_on_collision)
+        got = rules.play_step(prey, p0, p1, a0, a1, *addresses, neighbor_array, g, 0.2, relocate_on_collision)
+        assert got[:5] == expected
+        event, _, prey, p0, p1 = expected
+        assert got[5:] == rules.relative_position(p0, prey, g) + rules.relative_position(p1, prey, g)
+        assert all(type(v) is int for v in got)
+        events.add(event)
+        if event == rules.CAPTURE:
+            prey, p0, p1 = rules.random_start(choices, g * g)
+    assert events >= {rules.NONE, rules.COLLISION, rules.FAILED_CAPTURE}
+    assert rules.CAPTURE in events or g == 10  # random play on 10x10 needs ~30,000 steps to capture
+    assert interpreted.random() == compiled.random()
+
+
+def test_a_replaced_np_random_is_the_one_stepped():
+    """Assigning ``env.np_random`` (as PettingZoo's seeding helpers and users do) redirects the
+    draws, also after steps drew from the generator it replaces."""
+    env = PredatorPreyEnv()
+    env.reset(seed=1)
+    env.step({P0: 1, P1: 2})
+    start = {"positions": {"prey": (5, 5), "predator_0": (5, 7), "predator_1": (0, 0)}}
+    env.reset(options=start)
+    env.np_random = np.random.default_rng(42)
+    reference = np.random.default_rng(42)
+    for t in range(300):
+        a0, a1 = t % 5, (t * 3) % 5
+        event, _, *cells = rules.step(*env._cells, a0, a1, reference, env._neighbors, 10, 0.2, True)
+        env.step({P0: a0, P1: a1})
+        assert env._cells == tuple(cells), t
+        if event == rules.CAPTURE:
+            env.reset(options=start)
+    assert env.np_random.bit_generator.state == reference.bit_generator.state
+
+
+def test_np_random_that_is_not_a_generator_is_refused_and_changes_nothing():
+    env = PredatorPreyEnv()
+    env.reset(seed=3)
+    env.np_random = np.random.RandomState(0)
+    cells, cycles = env._cells, env._cycles
+    with pytest.raises(TypeError, match="np_random must be a numpy.random.Generator, got RandomState"):
+        env.step({P0: 1, P1: 1})
+    assert env._cells == cells and env._cycles == cycles and env.agents == [P0, P1]
+
+
+@pytest.mark.parametrize("duplicate", [copy.copy, copy.deepcopy, lambda env: pickle.loads(pickle.dumps(env))])
+def test_a_copy_steps_its_own_generator(duplicate):
+    """A copied or unpickled env (mid-episode, after steps) plays the same game as the
+    original, each drawing from its own generator."""
+    env = PredatorPreyEnv(grid_size=4, max_cycles=10_000)
+    env.reset(seed=5)
+    for _ in range(10):
+        env.step({P0: 1, P1: 3})
+    twin = duplicate(env)
+    if twin.np_random is env.np_random:  # a shallow copy shares the generator: give it an equal one
+        twin.np_random = copy.deepcopy(env.np_random)
+    for t in range(500):
+        actions = {P0: t % 5, P1: (2 * t) % 5}
+        first, second = env.step(actions), twin.step(actions)
+        assert env._cells == twin._cells and first[1] == second[1], t
+        if not env.agents:
+            env.reset()
+            twin.reset()
+    assert env.np_random.bit_generator.state == twin.np_random.bit_generator.state
