@@ -154,13 +154,13 @@ class PredatorPreyEnv(ParallelEnv):
         self._cycles = 0
         self._window = None
         self._model_cache = None
-        self._stream_of = None  # the np_random that _stream addresses (see step)
-        self._stream = None
+        self._stream_of = None  # the np_random that _play_arguments address (see step)
+        self._play_arguments = None
 
     def __getstate__(self):
         # Copies and pickles drop the addresses of np_random's state (see step): a copy's
         # generator is another object, at another address.
-        return {**self.__dict__, "_stream_of": None, "_stream": None}
+        return {**self.__dict__, "_stream_of": None, "_play_arguments": None}
 
     # -- spaces (the same objects every call, as the PettingZoo API test requires) --
     def observation_space(self, agent):
@@ -209,13 +209,10 @@ class PredatorPreyEnv(ParallelEnv):
         else:
             a0, a1 = self._validated_actions(actions)
         if self.np_random is not self._stream_of:
-            self._stream = rules.bit_generator_addresses(self.np_random)
+            self._play_arguments = (*rules.bit_generator_addresses(self.np_random), self._neighbor_array,
+                                    self.grid_size, self.prey_stay_probability, self.relocate_on_collision)
             self._stream_of = self.np_random  # keeps the addressed state alive
-        prey, p0, p1 = self._cells
-        event, failed, prey, p0, p1, x0, y0, x1, y1 = rules.play_step(
-            prey, p0, p1, a0, a1, *self._stream, self._neighbor_array, self.grid_size, self.prey_stay_probability,
-            self.relocate_on_collision,
-        )
+        event, failed, prey, p0, p1, x0, y0, x1, y1 = rules.play_step(*self._cells, a0, a1, *self._play_arguments)
         self._cells = (prey, p0, p1)
         self._cycles += 1
 
