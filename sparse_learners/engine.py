@@ -28,7 +28,10 @@ def episode_runner(reset, step, index):
     The loop refers to the model's functions as constants rather than taking them as
     arguments, so numba inlines them into it. It is compiled once per model and process
     (a few seconds; a loop specialised on other compiled functions cannot be cached on
-    disk); ``nogil`` lets threads run it in parallel.
+    disk); ``nogil`` lets threads run it in parallel. It is compiled without numba's
+    reference counting (``_nrt=False``: the atomic counts on every array passed around
+    took half its time), so neither it nor the model's functions may allocate arrays or
+    create array views: it works in the buffers of :func:`workspace`.
     """
 
     @njit(nogil=True, _nrt=False)
@@ -43,7 +46,8 @@ def episode_runner(reset, step, index):
         the values tables in the kernels' layout, ``joint_w`` and ``ind_w`` their weights (:mod:`sparse_learners.kernels`). ``coordinated_of`` / ``row_of``
         (``(n_states,)``) map a state index to its situation. Episodes end on termination
         or after ``max_steps`` steps (truncation: the last update bootstraps). Per-episode
-        steps, global return and termination go to ``out_*`` (length ``n_episodes``).
+        steps, global return and termination go to ``out_*`` (length ``n_episodes``);
+        ``work`` is a :func:`workspace`.
         """
         n_agents = len(n_actions)
         state, actions, rewards, uniforms, ind_rows, next_ind_rows, scratch = work

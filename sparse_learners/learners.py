@@ -22,6 +22,7 @@ import zipfile
 from numbers import Integral, Real
 
 import numpy as np
+from numba.core.errors import NumbaError
 
 from sparse_learners import engine, kernels
 from sparse_learners.spaces import action_counts, key_encoder
@@ -382,10 +383,16 @@ class TabularLearners:
             starts = np.empty((0, model.state_size), dtype=np.int64)
         run_episodes = engine.episode_runner(model.reset, model.step, model.index)
         work = engine.workspace(model.state_size, self.n_actions, self._n_joint_actions)
-        run_episodes(model.data, starts, n_episodes, max_steps, env_rng, rng, self._joint_q, self._ind_flat,
-                     self._joint_w, self._ind_w, self.n_actions, self._index_coordinated, self._index_row, mode,
-                     self.temperature, self.epsilon, learn, self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares],
-                     work, stats["steps"], stats["returns"], stats["terminated"])
+        try:
+            run_episodes(model.data, starts, n_episodes, max_steps, env_rng, rng, self._joint_q, self._ind_flat,
+                         self._joint_w, self._ind_w, self.n_actions, self._index_coordinated, self._index_row, mode,
+                         self.temperature, self.epsilon, learn, self.alpha, self.gamma,
+                         kernels.SHARE_SCHEMES[self.shares], work, stats["steps"], stats["returns"],
+                         stats["terminated"])
+        except NumbaError as error:  # raised while compiling, before anything ran
+            raise TypeError("the compiled model's reset/step/index do not compile into the engine's loop; they must"
+                            " not allocate arrays or take array views (the compiled model protocol in"
+                            " docs/learners.md); numba's error follows") from error
 
     def _run_python_episode(self, env, seed, options, mode, rng, learn, max_steps, stats, episode):
         """One episode through the ParallelEnv API (the generic loop); fills ``stats[episode]``."""

@@ -180,6 +180,35 @@ def test_engine_on_another_compiled_model():
         assert not np.array_equal(tables[x][1], tables[y][1]), (x, y)
 
 
+@njit
+def _allocating_step(state, actions, rng, data, rewards_out):
+    scratch = np.zeros(2)  # the protocol forbids this: the engine's loop has no reference counting
+    scratch[0] = rng.random()
+    s, r0, r1, terminated = walk_rule(state[0], actions[0], actions[1], scratch[0], data[0])
+    state[0] = s
+    rewards_out[0] = r0
+    rewards_out[1] = r1
+    return terminated
+
+
+class AllocatingWalkEnv(WalkEnv):
+    def compiled_model(self):
+        return types.SimpleNamespace(**{**vars(super().compiled_model()), "step": _allocating_step})
+
+
+def test_a_compiled_model_that_allocates_is_refused_clearly():
+    env = AllocatingWalkEnv()
+    learner = MDPLearners(env, seed=3)
+    before = snapshot(learner)
+    with pytest.raises(TypeError, match="compiled model's reset/step/index do not compile into the engine's loop"):
+        learner.learn(env, 5, backend="compiled")
+    after = snapshot(learner)
+    assert np.array_equal(before[0], after[0]) and np.array_equal(before[1], after[1])
+    assert learner.episodes_trained == 0
+    learner.learn(env, 5, backend="python")  # the generic loop still serves it
+    assert learner.episodes_trained == 5
+
+
 def test_auto_backend_is_the_engine_on_pursuit():
     learner, env = make("sparse_equal")
     stats = learner.learn(env, EPISODES)  # backend="auto"
