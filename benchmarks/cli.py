@@ -133,8 +133,11 @@ def sensitivity_variants(args):
     for field, (option, show) in CHOICES.items():
         for value in getattr(args, field):
             variant = _protocol(args, **{field: value})
+            name = f"{field}={show(value)}"
+            if name in variants:
+                raise BenchError(f"{option} lists {show(value)} twice (or values that print alike)")
             if variant != base:
-                variants[f"{field}={show(value)}"] = variant
+                variants[name] = variant
     return variants
 
 

@@ -32,6 +32,8 @@ class BenchError(Exception):
 def check_out(out, protocol):
     """Refuse an ``out`` that holds results of another protocol (reads only; an absent ``out`` passes)."""
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise BenchError(f"--out {out}: exists and is not a directory")
     stored = out / "protocol.json"
     if not stored.exists():
         return

@@ -156,11 +156,14 @@ class PredatorPreyEnv(ParallelEnv):
         self._model_cache = None
         self._stream_of = None  # the np_random that _play_arguments address (see step)
         self._play_arguments = None
+        self._stream_lock = None
 
     def __getstate__(self):
         # Copies and pickles drop the addresses of np_random's state (see step): a copy's
-        # generator is another object, at another address.
-        return {**self.__dict__, "_stream_of": None, "_play_arguments": None}
+        # generator is another object, at another address. And the compiled model, which
+        # holds compiled functions that do not pickle (compiled_model rebuilds it).
+        return {**self.__dict__, "_stream_of": None, "_play_arguments": None, "_stream_lock": None,
+                "_model_cache": None}
 
     # -- spaces (the same objects every call, as the PettingZoo API test requires) --
     def observation_space(self, agent):
@@ -212,7 +215,13 @@ class PredatorPreyEnv(ParallelEnv):
             self._play_arguments = (*rules.bit_generator_addresses(self.np_random), self._neighbor_array,
                                     self.grid_size, self.prey_stay_probability, self.relocate_on_collision)
             self._stream_of = self.np_random  # keeps the addressed state alive
-        event, failed, prey, p0, p1, x0, y0, x1, y1 = rules.play_step(*self._cells, a0, a1, *self._play_arguments)
+            self._stream_lock = self.np_random.bit_generator.lock
+        lock = self._stream_lock  # held as Generator.random() holds it: np_random may be shared with a thread
+        lock.acquire()  # (acquire/release: a third of the cost of a with-block)
+        try:
+            event, failed, prey, p0, p1, x0, y0, x1, y1 = rules.play_step(*self._cells, a0, a1, *self._play_arguments)
+        finally:
+            lock.release()
         self._cells = (prey, p0, p1)
         self._cycles += 1
 
@@ -237,7 +246,7 @@ class PredatorPreyEnv(ParallelEnv):
         self._require_reset("state")
         prey, p0, p1 = self._cells
         g = self.grid_size
-        return _relative_positions(rules.relative_cell(p0, prey, g), rules.relative_cell(p1, prey, g), g)
+        return np.array(rules.relative_position(p0, prey, g) + rules.relative_position(p1, prey, g), dtype=np.int64)
 
     def state_index(self, state):
         """Index in ``0 .. n_states - 1`` of a global state (inverse of :meth:`state_from_index`)."""
@@ -255,8 +264,10 @@ class PredatorPreyEnv(ParallelEnv):
         """Global state (int64 array of shape ``(4,)``) of a state index."""
         if isinstance(index, bool) or not isinstance(index, Integral) or not 0 <= index < self.n_states:
             raise ValueError(f"state index must be an integer in [0, {self.n_states}), got {index!r}")
-        r0, r1 = rules.index_to_relative(int(index), self.grid_size)
-        return _relative_positions(r0, r1, self.grid_size)
+        g = self.grid_size
+        r0, r1 = rules.index_to_relative(int(index), g)
+        # A relative cell is the predator's cell when the prey stands on cell 0.
+        return np.array(rules.relative_position(r0, 0, g) + rules.relative_position(r1, 0, g), dtype=np.int64)
 
     def compiled_model(self):
         """The game as a compiled model for ``sparse_learners``' engine (see :mod:`pursuit_env.model`).
@@ -359,8 +370,3 @@ def _validated_action(agent, action):
     if not 0 <= action < rules.N_ACTIONS:
         raise ValueError(f"action for {agent} must be in [0, {rules.N_ACTIONS}), got {action}")
     return action
-
-
-def _relative_positions(r_first, r_second, grid_size):
-    """``[dx, dy, dx', dy']`` (int64 array) of two cells relative to the prey."""
-    return np.array((r_first % grid_size, r_first // grid_size, r_second % grid_size, r_second // grid_size), dtype=np.int64)

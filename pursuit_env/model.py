@@ -86,7 +86,7 @@ def compiled_model(env):
     outcome_rewards = np.array(env.outcome_rewards)
     relative = np.array([[rules.relative_cell(cell, prey, g) for cell in range(n_cells)] for prey in range(n_cells)],
                         dtype=np.int64)
-    data = (np.array(env._neighbors, dtype=np.int64), g, env.prey_stay_probability, outcome_rewards, relative,
+    data = (env._neighbor_array, g, env.prey_stay_probability, outcome_rewards, relative,
             env.relocate_on_collision)
 
     def start_state(options):

@@ -28,16 +28,23 @@ def episode_runner(reset, step, index):
     The loop refers to the model's functions as constants rather than taking them as
     arguments, so numba inlines them into it. It is compiled once per model and process
     (a few seconds; a loop specialised on other compiled functions cannot be cached on
-    disk); ``nogil`` lets threads run it in parallel. It is compiled without numba's
-    reference counting (``_nrt=False``: the atomic counts on every array passed around
-    took half its time), so neither it nor the model's functions may allocate arrays or
-    create array views: it works in the buffers of :func:`workspace`.
+    disk); ``nogil`` lets threads run it in parallel. The loop is compiled without
+    numba's reference counting (``_nrt=False``: the atomic counts on every array passed
+    around took half its time), so neither it nor the model's functions may allocate
+    arrays or create array views: it works in the buffers of :func:`workspace`. It is
+    entered through a wrapper compiled with reference counting, which releases what
+    numba holds on the Generators it is passed (without it every call leaked them).
     """
 
+    @njit(nogil=True)
+    def run_episodes(*args):
+        """:func:`loop`, called with reference counting (see above)."""
+        loop(*args)
+
     @njit(nogil=True, _nrt=False)
-    def run_episodes(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, joint_w, ind_w, n_actions,
-                     coordinated_of, row_of, mode, temperature, epsilon, learn, alpha, gamma, share_scheme, work,
-                     out_steps, out_returns, out_terminated):
+    def loop(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, joint_w, ind_w, n_actions,
+             coordinated_of, row_of, mode, temperature, epsilon, learn, alpha, gamma, share_scheme, work, out_steps,
+             out_returns, out_terminated):
         """Run ``n_episodes`` episodes; learn from them if ``learn``.
 
         Episode ``k`` starts from ``starts[k % len(starts)]`` (int64 ``(n_starts, state_size)``)

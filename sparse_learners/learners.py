@@ -390,9 +390,9 @@ class TabularLearners:
                          kernels.SHARE_SCHEMES[self.shares], work, stats["steps"], stats["returns"],
                          stats["terminated"])
         except NumbaError as error:  # raised while compiling, before anything ran
-            raise TypeError("the compiled model's reset/step/index do not compile into the engine's loop; they must"
-                            " not allocate arrays or take array views (the compiled model protocol in"
-                            " docs/learners.md); numba's error follows") from error
+            raise TypeError("the compiled model's reset/step/index do not compile into the engine's loop (which"
+                            " has no reference counting: they may not allocate arrays or take array views; the"
+                            " compiled model protocol is in docs/learners.md); numba's error follows") from error
 
     def _run_python_episode(self, env, seed, options, mode, rng, learn, max_steps, stats, episode):
         """One episode through the ParallelEnv API (the generic loop); fills ``stats[episode]``."""

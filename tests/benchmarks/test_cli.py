@@ -232,7 +232,9 @@ def test_bad_input_is_one_error_line_exit_2_and_nothing_written(tmp_path, capsys
     assert not out.exists()
 
 
-@pytest.mark.parametrize("values, needle", [("0,x", "--initial-q"), ("0,inf", "--initial-q"), ("nan", "--initial-q")])
+@pytest.mark.parametrize("values, needle", [("0,x", "--initial-q"), ("0,inf", "--initial-q"), ("nan", "--initial-q"),
+                                            ("5,5", "--initial-q lists 5 twice"),
+                                            ("0.1234561,0.1234562", "--initial-q lists 0.123456 twice")])
 def test_bad_initial_q_is_refused_before_anything_runs(tmp_path, capsys, values, needle):
     out = tmp_path / "out"
     assert bench("sensitivity", *SMALL, "--methods", "manual", "--initial-q", values, "--out", out) == 2
@@ -260,7 +262,7 @@ def test_out_that_is_a_file(tmp_path, capsys):
     out = tmp_path / "results"
     out.write_text("x")
     assert bench("reproduce", *SMALL, "--methods", "manual", "--out", out) == 2
-    assert "not writable" in one_error_line(capsys.readouterr().err)
+    assert "exists and is not a directory" in one_error_line(capsys.readouterr().err)
     assert out.read_text() == "x"
 
 
@@ -381,6 +383,15 @@ def test_sensitivity_varies_one_choice_at_a_time_with_one_directory_per_setting(
     assert curve_lines(out / "default") == curve_lines(baseline_dir, {"sparse"})
     for name in names[1:]:
         assert curve_lines(out / name) != curve_lines(out / "default")
+
+
+def test_a_setting_whose_out_is_a_file_is_refused_before_anything_runs(tmp_path, capsys):
+    out = tmp_path / "sens"
+    out.mkdir()
+    (out / "initial_q=5").write_text("not a directory")
+    assert bench("sensitivity", *SMALL, "--methods", "manual", "--initial-q", "5", "--out", out) == 2
+    assert "initial_q=5: exists and is not a directory" in one_error_line(capsys.readouterr().err)
+    assert sorted(p.name for p in out.iterdir()) == ["initial_q=5"]  # the default setting did not run
 
 
 @pytest.mark.parametrize("values", ["yes", "true,maybe", ""])

@@ -3,6 +3,7 @@ a reset without a seed continues the stream, and every view of the game shares i
 
 import copy
 import pickle
+import threading
 
 import numba
 import numpy as np
@@ -257,3 +258,32 @@ def test_a_copy_steps_its_own_generator(duplicate):
             env.reset()
             twin.reset()
     assert env.np_random.bit_generator.state == twin.np_random.bit_generator.state
+
+
+def test_step_holds_the_generators_lock_like_generator_random():
+    """``np_random`` may be shared with another thread: a step waits while its lock is held."""
+    env = PredatorPreyEnv()
+    env.reset(seed=0)
+    env.step({P0: 0, P1: 0})
+    lock = env.np_random.bit_generator.lock
+    stepped = threading.Event()
+
+    def step():
+        env.step({P0: 1, P1: 1})
+        stepped.set()
+
+    with lock:
+        worker = threading.Thread(target=step)
+        worker.start()
+        assert not stepped.wait(0.3)  # blocked on the lock
+    assert stepped.wait(10)
+    worker.join()
+
+
+def test_pickle_after_the_compiled_model_was_built():
+    env = PredatorPreyEnv(grid_size=5)
+    env.reset(seed=2)
+    model = env.compiled_model()
+    twin = pickle.loads(pickle.dumps(env))
+    assert twin.positions == env.positions and twin.grid_size == 5
+    assert twin.compiled_model().n_states == model.n_states

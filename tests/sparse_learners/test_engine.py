@@ -6,6 +6,7 @@ stay short; a few dozen episodes visit thousands of states and all four update r
 """
 
 import functools
+import sys
 import types
 
 import numpy as np
@@ -403,3 +404,23 @@ def test_evaluate_leaves_the_training_streams_alone(backend):
     a.learn(interrupted, 15, backend=backend)
     b.learn(plain, 30, backend=backend)
     assert np.array_equal(a._joint_q, b._joint_q)
+
+
+def test_the_engine_keeps_no_reference_to_the_generators_it_is_given():
+    """The compiled loop runs without reference counting; its entry point must still release
+    the Generators numba holds for the call (each learn/evaluate call passes two)."""
+    learner, env = make("sparse_equal")
+    learner.learn(env, 1, backend="compiled")  # compiled, and the engine's game stream created
+    streams = (learner._rng, learner._engine_env_rng)
+    before = [sys.getrefcount(g) for g in streams]
+    for _ in range(20):
+        learner.learn(env, 1, backend="compiled")
+    assert [sys.getrefcount(g) for g in streams] == before
+    evaluation_stream = np.random.default_rng(0)
+    before = sys.getrefcount(evaluation_stream)
+    model = env.compiled_model()
+    stats = {"steps": np.zeros(3, np.int64), "returns": np.zeros(3), "terminated": np.zeros(3, bool)}
+    for _ in range(20):
+        learner._run_engine(model, 3, stats, learn=False, env_rng=evaluation_stream, rng=evaluation_stream,
+                            starts=None, max_steps=50)
+    assert sys.getrefcount(evaluation_stream) == before
