@@ -151,6 +151,7 @@ class PredatorPreyEnv(ParallelEnv):
             _render.require_pygame()  # fail here, not at the first reset
         self.np_random, self.np_random_seed = seeding.np_random()
         self._cells = None  # (prey, predator_0, predator_1) cells once reset
+        self._relative = None  # (dx_0, dy_0, dx_1, dy_1) of those cells (see _observations)
         self._cycles = 0
         self._window = None
         self._model_cache = None
@@ -187,6 +188,9 @@ class PredatorPreyEnv(ParallelEnv):
         if cells is None:
             cells = rules.random_start(self.np_random, self.grid_size**2)
         self._cells = cells
+        prey, p0, p1 = cells
+        g = self.grid_size
+        self._relative = rules.relative_position(p0, prey, g) + rules.relative_position(p1, prey, g)
         self._cycles = 0
         self.agents = self.possible_agents[:]
         observations = self._observations()
@@ -223,12 +227,13 @@ class PredatorPreyEnv(ParallelEnv):
         finally:
             lock.release()
         self._cells = (prey, p0, p1)
+        self._relative = (x0, y0, x1, y1)
         self._cycles += 1
 
         r0, r1, global_reward, event_name = self._outcomes[event][failed + 1]
         terminated = event == _CAPTURE
         truncated = not terminated and self._cycles >= self.max_cycles
-        observations = {n0: np.array((x0, y0, x1, y1)), n1: np.array((x1, y1, x0, y0))}
+        observations = self._observations()
         rewards = {n0: r0, n1: r1}
         terminations = {n0: terminated, n1: terminated}
         truncations = {n0: truncated, n1: truncated}
@@ -244,9 +249,7 @@ class PredatorPreyEnv(ParallelEnv):
     def state(self):
         """Global state ``[dx_0, dy_0, dx_1, dy_1]``: predator positions relative to the prey."""
         self._require_reset("state")
-        prey, p0, p1 = self._cells
-        g = self.grid_size
-        return np.array(rules.relative_position(p0, prey, g) + rules.relative_position(p1, prey, g), dtype=np.int64)
+        return np.array(self._relative, dtype=np.int64)
 
     def state_index(self, state):
         """Index in ``0 .. n_states - 1`` of a global state (inverse of :meth:`state_from_index`)."""
@@ -312,11 +315,9 @@ class PredatorPreyEnv(ParallelEnv):
 
     # -- helpers --
     def _observations(self):
-        """Both observations of the current cells (``step`` builds them the same way from
-        ``rules.play_step``'s positions)."""
-        prey, p0, p1 = self._cells
-        x0, y0 = rules.relative_position(p0, prey, self.grid_size)
-        x1, y1 = rules.relative_position(p1, prey, self.grid_size)
+        """Both observations, from ``_relative``: the predators' ``rules.relative_position`` s,
+        which ``reset`` and ``step`` (from ``rules.play_step``) keep beside ``_cells``."""
+        x0, y0, x1, y1 = self._relative
         n0, n1 = self.possible_agents
         # np.array of Python ints is int64 on every platform numpy 2 supports.
         return {n0: np.array((x0, y0, x1, y1)), n1: np.array((x1, y1, x0, y0))}
