@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from benchmarks import protocol as protocol_module
-from benchmarks.runner import BenchError, check_out, check_ray, run_all
+from benchmarks.runner import BenchError, check_out, check_ray, run_all, write_atomic
 
 
 class _Parser(argparse.ArgumentParser):
@@ -144,7 +144,6 @@ def sensitivity_variants(args):
 def sensitivity(args, variants):
     """Run (or resume) each variant in ``out/<name>``; a table of final capture times, ``sensitivity.md``."""
     from benchmarks.report import LABELS
-    from benchmarks.runner import write_atomic
 
     rows = ["| choice | value | " + " | ".join(LABELS[m] for m in args.methods) + " |",
             "|---|---|" + "---|" * len(args.methods)]

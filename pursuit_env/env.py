@@ -138,8 +138,7 @@ class PredatorPreyEnv(ParallelEnv):
         self.possible_agents = [f"predator_{i}" for i in range(self.n_predators)]
         self.agents = []
         self.n_states = rules.n_states(self.grid_size)
-        self._neighbors = rules.neighbor_table(self.grid_size)
-        self._neighbor_array = np.array(self._neighbors, dtype=np.int64)
+        self._neighbor_array = np.array(rules.neighbor_table(self.grid_size), dtype=np.int64)
         self.state_space = spaces.MultiDiscrete([self.grid_size] * 2 * self.n_predators, dtype=np.int64)
         self.observation_spaces = {
             agent: spaces.MultiDiscrete([self.grid_size] * 2 * self.n_predators, dtype=np.int64)
@@ -155,16 +154,13 @@ class PredatorPreyEnv(ParallelEnv):
         self._cycles = 0
         self._window = None
         self._model_cache = None
-        self._stream_of = None  # the np_random that _play_arguments address (see step)
-        self._play_arguments = None
-        self._stream_lock = None
+        self._stream = None  # (np_random, its lock, play_step's arguments after the actions); see step
 
     def __getstate__(self):
         # Copies and pickles drop the addresses of np_random's state (see step): a copy's
         # generator is another object, at another address. And the compiled model, which
         # holds compiled functions that do not pickle (compiled_model rebuilds it).
-        return {**self.__dict__, "_stream_of": None, "_play_arguments": None, "_stream_lock": None,
-                "_model_cache": None}
+        return {**self.__dict__, "_stream": None, "_model_cache": None}
 
     # -- spaces (the same objects every call, as the PettingZoo API test requires) --
     def observation_space(self, agent):
@@ -215,15 +211,18 @@ class PredatorPreyEnv(ParallelEnv):
                 a0, a1 = self._validated_actions(actions)
         else:
             a0, a1 = self._validated_actions(actions)
-        if self.np_random is not self._stream_of:
-            self._play_arguments = (*rules.bit_generator_addresses(self.np_random), self._neighbor_array,
-                                    self.grid_size, self.prey_stay_probability, self.relocate_on_collision)
-            self._stream_of = self.np_random  # keeps the addressed state alive
-            self._stream_lock = self.np_random.bit_generator.lock
-        lock = self._stream_lock  # held as Generator.random() holds it: np_random may be shared with a thread
-        lock.acquire()  # (acquire/release: a third of the cost of a with-block)
+        stream = self._stream
+        if stream is None or stream[0] is not self.np_random:
+            rng = self.np_random  # held in the tuple, which keeps the addressed state alive
+            arguments = (*rules.bit_generator_addresses(rng), self._neighbor_array, self.grid_size,
+                         self.prey_stay_probability, self.relocate_on_collision)
+            stream = self._stream = (rng, rng.bit_generator.lock, arguments)
+        _, lock, arguments = stream
+        # The lock is held as Generator.random() holds it: np_random may be shared with a thread
+        # (acquire/release: a third of the cost of a with-block).
+        lock.acquire()
         try:
-            event, failed, prey, p0, p1, x0, y0, x1, y1 = rules.play_step(*self._cells, a0, a1, *self._play_arguments)
+            event, failed, prey, p0, p1, x0, y0, x1, y1 = rules.play_step(*self._cells, a0, a1, *arguments)
         finally:
             lock.release()
         self._cells = (prey, p0, p1)

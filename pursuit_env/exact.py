@@ -134,12 +134,13 @@ def transition_model(env=None, **kwargs):
     n_rows = n_states * n_actions
     rows = np.arange(n_rows)
     collision = event == rules.COLLISION
-    if not env.relocate_on_collision:
-        # The colliding predators go back where they came from: an ordinary step.
-        pre0[collision] = np.repeat(r0, n_actions)[collision]
-        pre1[collision] = np.repeat(r1, n_actions)[collision]
+    # Without relocation the colliding predators go back where they came from: an ordinary step.
+    collision_relocates = collision if env.relocate_on_collision else np.zeros_like(collision)
+    collision_returns = collision & ~collision_relocates
+    pre0[collision_returns] = np.repeat(r0, n_actions)[collision_returns]
+    pre1[collision_returns] = np.repeat(r1, n_actions)[collision_returns]
     # Ordinary steps: the configuration before the prey's move is (pre0, pre1).
-    plain = (event == rules.NONE) | (collision & (not env.relocate_on_collision))
+    plain = (event == rules.NONE) | collision_returns
     before = sp.csr_matrix(
         (np.ones(int(plain.sum())), (rows[plain], index_of[pre0[plain], pre1[plain]])), shape=(n_rows, n_states)
     )
@@ -149,8 +150,7 @@ def transition_model(env=None, **kwargs):
     # capture of predator_0 / predator_1, indexed by the other predator's cell.
     fail = event == rules.FAILED_CAPTURE
     mixture_of = np.full(n_rows, -1, dtype=np.int64)
-    if env.relocate_on_collision:
-        mixture_of[collision] = 0
+    mixture_of[collision_relocates] = 0
     fail0 = fail & (failed == 0)
     fail1 = fail & (failed == 1)
     mixture_of[fail0] = pre1[fail0]

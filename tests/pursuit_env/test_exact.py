@@ -99,7 +99,7 @@ def exact_row(env, state, a0, a1):
     """``{next state index or TERMINAL: probability}`` of one step, from ``rules.step`` alone."""
     g = env.grid_size
     r0, r1 = rules.index_to_relative(state, g)
-    neighbors = env._neighbors
+    neighbors = rules.neighbor_table(g)
 
     def fn(rng):
         event, _, prey, p0, p1 = rules.step(0, r0, r1, a0, a1, rng, neighbors, g, env.prey_stay_probability,
@@ -189,9 +189,9 @@ def test_predator_outcomes_match_move_predators_for_every_state_and_action(env):
     g = env.grid_size
     r0, r1 = exact.relative_cells_of_states(g)
     adjacent = np.array([rules.distance(c, 0, g) == 1 for c in range(g * g)])
-    event, failed, n0, n1 = exact.predator_outcomes(r0, r1, np.array(env._neighbors), adjacent)
+    event, failed, n0, n1 = exact.predator_outcomes(r0, r1, env._neighbor_array, adjacent)
     rng = _CyclingRng(g * g)
-    neighbors = env._neighbors
+    neighbors = rules.neighbor_table(env.grid_size)
     for s in range(env.n_states):
         c0, c1 = int(r0[s]), int(r1[s])
         for a in range(25):
@@ -274,7 +274,7 @@ def test_rewards_terminal_and_events(env, model):
     values = (env.capture_reward, env.collision_reward, env.failed_capture_reward, env.step_reward)
     r0, r1 = exact.relative_cells_of_states(env.grid_size)
     adjacent = np.array([rules.distance(c, 0, env.grid_size) == 1 for c in range(env.grid_size**2)])
-    event, failed, _, _ = exact.predator_outcomes(r0, r1, np.array(env._neighbors), adjacent)  # = move_predators
+    event, failed, _, _ = exact.predator_outcomes(r0, r1, env._neighbor_array, adjacent)  # = move_predators
     np.testing.assert_array_equal(model.event, event.ravel())
     failed = failed.ravel()
     for event in range(4):

@@ -219,9 +219,10 @@ def test_a_replaced_np_random_is_the_one_stepped():
     env.reset(options=start)
     env.np_random = np.random.default_rng(42)
     reference = np.random.default_rng(42)
+    neighbors = rules.neighbor_table(env.grid_size)
     for t in range(300):
         a0, a1 = t % 5, (t * 3) % 5
-        event, _, *cells = rules.step(*env._cells, a0, a1, reference, env._neighbors, 10, 0.2, True)
+        event, _, *cells = rules.step(*env._cells, a0, a1, reference, neighbors, 10, 0.2, True)
         env.step({P0: a0, P1: a1})
         assert env._cells == tuple(cells), t
         if event == rules.CAPTURE:
