@@ -52,6 +52,7 @@ J. R. Kok and N. Vlassis, "Sparse Tabular Multiagent Q-learning", 2004.
 v0: first release.
 """
 
+import functools
 import math
 from collections.abc import Mapping
 from numbers import Integral, Real
@@ -139,6 +140,7 @@ class PredatorPreyEnv(ParallelEnv):
         self.agents = []
         self.n_states = rules.n_states(self.grid_size)
         self._neighbor_array = np.array(rules.neighbor_table(self.grid_size), dtype=np.int64)
+        self._observation_table = _observation_table(self.grid_size)
         self.state_space = spaces.MultiDiscrete([self.grid_size] * 2 * self.n_predators, dtype=np.int64)
         self.observation_spaces = {
             agent: spaces.MultiDiscrete([self.grid_size] * 2 * self.n_predators, dtype=np.int64)
@@ -150,17 +152,22 @@ class PredatorPreyEnv(ParallelEnv):
             _render.require_pygame()  # fail here, not at the first reset
         self.np_random, self.np_random_seed = seeding.np_random()
         self._cells = None  # (prey, predator_0, predator_1) cells once reset
-        self._relative = None  # (dx_0, dy_0, dx_1, dy_1) of those cells (see _observations)
+        self._relative = None  # rules.relative_configuration of those cells (see _observations)
         self._cycles = 0
         self._window = None
         self._model_cache = None
-        self._stream = None  # (np_random, its lock, play_step's arguments after the actions); see step
+        self._stream = None  # (np_random, its lock, rules.compiled_play_step(), the arguments after the actions)
 
     def __getstate__(self):
         # Copies and pickles drop the addresses of np_random's state (see step): a copy's
         # generator is another object, at another address. And the compiled model, which
-        # holds compiled functions that do not pickle (compiled_model rebuilds it).
-        return {**self.__dict__, "_stream": None, "_model_cache": None}
+        # holds compiled functions that do not pickle (compiled_model rebuilds it), and the
+        # observation table, shared by the envs of a process (__setstate__ finds it).
+        return {**self.__dict__, "_stream": None, "_model_cache": None, "_observation_table": None}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._observation_table = _observation_table(self.grid_size)
 
     # -- spaces (the same objects every call, as the PettingZoo API test requires) --
     def observation_space(self, agent):
@@ -186,7 +193,7 @@ class PredatorPreyEnv(ParallelEnv):
         self._cells = cells
         prey, p0, p1 = cells
         g = self.grid_size
-        self._relative = rules.relative_position(p0, prey, g) + rules.relative_position(p1, prey, g)
+        self._relative = rules.relative_configuration(prey, p0, p1, g)
         self._cycles = 0
         self.agents = self.possible_agents[:]
         observations = self._observations()
@@ -215,18 +222,18 @@ class PredatorPreyEnv(ParallelEnv):
         if stream is None or stream[0] is not self.np_random:
             rng = self.np_random  # held in the tuple, which keeps the addressed state alive
             arguments = (*rules.bit_generator_addresses(rng), self._neighbor_array, self.grid_size,
-                         self.prey_stay_probability, self.relocate_on_collision)
-            stream = self._stream = (rng, rng.bit_generator.lock, arguments)
-        _, lock, arguments = stream
+                         self.prey_stay_probability, int(self.relocate_on_collision))
+            stream = self._stream = (rng, rng.bit_generator.lock, rules.compiled_play_step(), arguments)
+        _, lock, play_step, arguments = stream
         # The lock is held as Generator.random() holds it: np_random may be shared with a thread
         # (acquire/release: a third of the cost of a with-block).
         lock.acquire()
         try:
-            event, failed, prey, p0, p1, x0, y0, x1, y1 = rules.play_step(*self._cells, a0, a1, *arguments)
+            event, failed, prey, p0, p1, relative = play_step(*self._cells, a0, a1, *arguments)
         finally:
             lock.release()
         self._cells = (prey, p0, p1)
-        self._relative = (x0, y0, x1, y1)
+        self._relative = relative
         self._cycles += 1
 
         r0, r1, global_reward, event_name = self._outcomes[event][failed + 1]
@@ -248,7 +255,7 @@ class PredatorPreyEnv(ParallelEnv):
     def state(self):
         """Global state ``[dx_0, dy_0, dx_1, dy_1]``: predator positions relative to the prey."""
         self._require_reset("state")
-        return np.array(self._relative, dtype=np.int64)
+        return self._observations()[self.possible_agents[0]]
 
     def state_index(self, state):
         """Index in ``0 .. n_states - 1`` of a global state (inverse of :meth:`state_from_index`)."""
@@ -314,12 +321,15 @@ class PredatorPreyEnv(ParallelEnv):
 
     # -- helpers --
     def _observations(self):
-        """Both observations, from ``_relative``: the predators' ``rules.relative_position`` s,
-        which ``reset`` and ``step`` (from ``rules.play_step``) keep beside ``_cells``."""
-        x0, y0, x1, y1 = self._relative
+        """Both observations, the rows of a new ``(2, 4)`` array (the table's row for ``_relative``,
+        which ``reset`` and ``step``, from ``rules.play_step``, keep beside ``_cells``)."""
+        table = self._observation_table
+        if table is None:
+            pair = _observation_pair(self._relative, self.grid_size)
+        else:
+            pair = table[self._relative].copy()
         n0, n1 = self.possible_agents
-        # np.array of Python ints is int64 on every platform numpy 2 supports.
-        return {n0: np.array((x0, y0, x1, y1)), n1: np.array((x1, y1, x0, y0))}
+        return {n0: pair[0], n1: pair[1]}
 
     def _validated_actions(self, actions):
         """``(a_0, a_1)`` as ints, or a TypeError/ValueError/RuntimeError naming what is wrong."""
@@ -370,3 +380,32 @@ def _validated_action(agent, action):
     if not 0 <= action < rules.N_ACTIONS:
         raise ValueError(f"action for {agent} must be in [0, {rules.N_ACTIONS}), got {action}")
     return action
+
+
+
+def _observation_pair(relative, grid_size):
+    """Observations of both predators in a :func:`rules.relative_configuration`: int64 ``(2, 4)``,
+    row ``i`` that of ``predator_i`` (its own ``(dx, dy)`` first)."""
+    r0, r1 = divmod(relative, grid_size * grid_size)
+    xy0 = rules.relative_position(r0, 0, grid_size)  # the prey on cell 0: a relative cell is a cell
+    xy1 = rules.relative_position(r1, 0, grid_size)
+    return np.array((xy0 + xy1, xy1 + xy0), dtype=np.int64)
+
+
+@functools.cache
+def _observation_table(grid_size):
+    """``table[relative]`` is ``_observation_pair(relative, grid_size)``: int64 ``(n_cells**2, 2, 4)``,
+    read-only, shared by every env of the grid size; None above ``_OBSERVATION_TABLE_LIMIT`` rows.
+
+    A step copies its row (one 64-byte read) instead of building two arrays from Python
+    ints; 10,000 rows (640 kB, 15 ms to build) on the default grid.
+    """
+    n_configurations = grid_size**4
+    if n_configurations > _OBSERVATION_TABLE_LIMIT:
+        return None
+    table = np.array([_observation_pair(relative, grid_size) for relative in range(n_configurations)])
+    table.flags.writeable = False
+    return table
+
+
+_OBSERVATION_TABLE_LIMIT = 1 << 16  # grids up to 16 x 16 (4 MB)

@@ -15,12 +15,12 @@ disk with this file, so an edit here recompiles them).
 """
 
 import ctypes
+import functools
 
 from llvmlite import ir
-from numba import njit, types
+from numba import float64, int64, njit, types
 from numba.core import cgutils
-from numba.experimental import jitclass
-from numba.extending import intrinsic, register_jitable
+from numba.extending import intrinsic, make_attribute_wrapper, models, overload_method, register_jitable, register_model
 
 # Actions.
 STAY, UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3, 4
@@ -209,6 +209,16 @@ def relative_position(cell, prey, grid_size):
 
 
 @register_jitable
+def relative_configuration(prey, p0, p1, grid_size):
+    """``r0 * grid_size**2 + r1``: both predators' :func:`relative_cell` s as one integer.
+
+    Defined for every configuration, also after a capture (a predator on the prey's cell,
+    ``r = 0``), unlike :func:`state_index`. The observations are a function of it.
+    """
+    return relative_cell(p0, prey, grid_size) * grid_size * grid_size + relative_cell(p1, prey, grid_size)
+
+
+@register_jitable
 def relative_index(r0, r1, n_cells):
     """Index in ``0 .. (n_cells - 1) * (n_cells - 2) - 1`` of the relative cells ``(r0, r1)``.
 
@@ -271,31 +281,73 @@ def _call_next_double(typingctx, function, state):
     return types.float64(types.uintp, types.uintp), codegen
 
 
-@jitclass([("next_double", types.uintp), ("state", types.uintp)])
-class _BitGeneratorStream:
+class _BitGeneratorStreamType(types.Type):
+    """Numba type of a bit generator's ``(next_double, state)`` addresses, with a ``random()``
+    method: a plain value, so the compiled step needs no reference counting."""
+
+    def __init__(self):
+        super().__init__(name="BitGeneratorStream")
+
+
+_bit_generator_stream_type = _BitGeneratorStreamType()
+
+
+@register_model(_BitGeneratorStreamType)
+class _BitGeneratorStreamModel(models.StructModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, [("next_double", types.uintp), ("state", types.uintp)])
+
+
+make_attribute_wrapper(_BitGeneratorStreamType, "next_double", "next_double")
+make_attribute_wrapper(_BitGeneratorStreamType, "state", "state")
+
+
+@intrinsic
+def _bit_generator_stream(typingctx, next_double, state):
     """What the rules need of a Generator, ``random()``, drawn as the Generator itself draws it."""
 
-    def __init__(self, next_double, state):
-        self.next_double = next_double
-        self.state = state
+    def codegen(context, builder, signature, args):
+        stream = cgutils.create_struct_proxy(_bit_generator_stream_type)(context, builder)
+        stream.next_double, stream.state = args
+        return stream._getvalue()
 
-    def random(self):
-        return _call_next_double(self.next_double, self.state)
+    return _bit_generator_stream_type(types.uintp, types.uintp), codegen
 
 
-@njit(cache=True)
+@overload_method(_BitGeneratorStreamType, "random")
+def _bit_generator_stream_random(stream):
+    return lambda stream: _call_next_double(stream.next_double, stream.state)
+
+
+@njit(cache=True, _nrt=False)
 def play_step(prey, p0, p1, a0, a1, next_double, state, neighbors, grid_size, stay_probability,
               relocate_on_collision):
-    """:func:`step` compiled, for a call from Python; also returns the predators' :func:`relative_position`.
+    """:func:`step` compiled, for a call from Python; also returns the predators' relative configuration.
 
     ``(next_double, state)`` are :func:`bit_generator_addresses` of the Generator to draw
     from: the draws, and the Generator's state afterwards, are those of :func:`step` with
     that Generator. ``neighbors``: int64 ``(grid_size**2, 5)``. Returns ``(event, failed,
-    prey, p0, p1, dx0, dy0, dx1, dy1)``. A compiled call costs half an interpreted
-    :func:`step` (docs/performance.md).
+    prey, p0, p1, relative)``, ``relative`` the :func:`relative_configuration` after the step.
+    ``relocate_on_collision``: 0 or 1. The ParallelEnv calls it through
+    :func:`compiled_play_step`, at well under half the cost of an interpreted :func:`step`
+    (docs/performance.md).
     """
-    event, failed, prey, p0, p1 = step(prey, p0, p1, a0, a1, _BitGeneratorStream(next_double, state), neighbors,
+    event, failed, prey, p0, p1 = step(prey, p0, p1, a0, a1, _bit_generator_stream(next_double, state), neighbors,
                                        grid_size, stay_probability, relocate_on_collision)
-    dx0, dy0 = relative_position(p0, prey, grid_size)
-    dx1, dy1 = relative_position(p1, prey, grid_size)
-    return event, failed, prey, p0, p1, dx0, dy0, dx1, dy1
+    return event, failed, prey, p0, p1, relative_configuration(prey, p0, p1, grid_size)
+
+
+# play_step's argument types as the ParallelEnv passes them: Python ints and floats, and the
+# int64 C-contiguous neighbour table.
+PLAY_STEP_SIGNATURE = (int64,) * 7 + (int64[:, ::1], int64, float64, int64)
+
+
+@functools.cache
+def compiled_play_step():
+    """The compiled code of :func:`play_step` for ``PLAY_STEP_SIGNATURE``, as a Python callable.
+
+    Calling it skips numba's per-call typing of the arguments (about a third of the cost of
+    calling ``play_step``). Nothing checks the arguments' types: pass exactly those of the
+    signature. Loaded from numba's disk cache when present, compiled otherwise.
+    """
+    return play_step.compile(PLAY_STEP_SIGNATURE)

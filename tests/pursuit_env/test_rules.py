@@ -538,6 +538,79 @@ def test_observations_and_state_along_random_episodes():
             obs, _ = env.reset()
 
 
+def test_every_observation_and_state_is_a_new_array():
+    """The observations come from a shared cache of configurations, but every one handed out
+    is a new writable array (Gymnasium's rule: users keep what they are given): returned
+    arrays share no memory, across steps that revisit a configuration too, and writing to
+    one changes nothing the env returns later."""
+    from gymnasium.utils.passive_env_checker import data_shares_objects
+
+    env = PredatorPreyEnv(prey_stay_probability=1.0)
+    handed_out = [start(env, (5, 5), (0, 0), (2, 0))[0], env.state()]
+    for _ in range(3):  # predator_0 steps right and back: the same configurations again
+        handed_out += [step(env, RIGHT, STAY)[0], env.state(), step(env, LEFT, STAY)[0], env.state()]
+    for i, first in enumerate(handed_out):
+        for second in handed_out[i + 1:]:
+            assert not data_shares_objects(first, second)
+    obs = handed_out[-2]
+    obs[P0][:] = -7
+    obs[P1][0] = 99
+    handed_out[-1][:] = -3
+    again, _, _, _, _ = step(env, STAY, STAY)
+    np.testing.assert_array_equal(again[P0], [5, 5, 7, 5])
+    np.testing.assert_array_equal(again[P1], [7, 5, 5, 5])
+    np.testing.assert_array_equal(env.state(), [5, 5, 7, 5])
+
+
+@pytest.mark.parametrize("grid_size", [4, 10])
+def test_observations_with_and_without_the_table_are_equal(grid_size):
+    """Grids above the table's limit build each observation pair on the spot; both ways give
+    the same observations as the cells say, step for step."""
+    g = grid_size
+    tabled, untabled = PredatorPreyEnv(grid_size=g), PredatorPreyEnv(grid_size=g)
+    assert tabled._observation_table is not None
+    untabled._observation_table = None  # as on a grid above the limit
+    obs, _ = tabled.reset(seed=4)
+    same, _ = untabled.reset(seed=4)
+    rng = np.random.default_rng(4)
+    for _ in range(1000):
+        prey, c0, c1 = tabled._cells
+        mine = ((c0 % g - prey % g) % g, (c0 // g - prey // g) % g)
+        theirs = ((c1 % g - prey % g) % g, (c1 // g - prey // g) % g)
+        for o in (obs, same):
+            np.testing.assert_array_equal(o[P0], [*mine, *theirs])
+            np.testing.assert_array_equal(o[P1], [*theirs, *mine])
+            assert o[P0].dtype == o[P1].dtype == np.int64
+        np.testing.assert_array_equal(tabled.state(), untabled.state())
+        actions = {P0: int(rng.integers(5)), P1: int(rng.integers(5))}
+        (obs, _, terms, _, _), (same, *_) = tabled.step(actions), untabled.step(actions)
+        if terms[P0]:
+            obs, _ = tabled.reset()
+            same, _ = untabled.reset()
+
+
+def test_observation_table_limit_and_sharing(monkeypatch):
+    """The table holds every relative configuration up to its limit and is absent above it;
+    envs of one grid size share it, and copies find it rather than carrying it."""
+    import copy
+    import pickle
+
+    from pursuit_env import env as env_module
+
+    table = env_module._observation_table(4)
+    assert table.shape == (4**4, 2, 4) and not table.flags.writeable
+    assert PredatorPreyEnv(grid_size=4)._observation_table is table
+    for relative in (0, 17, 4**4 - 1):
+        np.testing.assert_array_equal(table[relative], env_module._observation_pair(relative, 4))
+    monkeypatch.setattr(env_module, "_OBSERVATION_TABLE_LIMIT", 4**4 - 1)
+    assert env_module._observation_table.__wrapped__(4) is None
+    env = PredatorPreyEnv()
+    env.reset(seed=1)
+    assert len(pickle.dumps(env)) < 50_000  # the default grid's table alone is 640 kB
+    for twin in (pickle.loads(pickle.dumps(env)), copy.copy(env), copy.deepcopy(env)):
+        assert twin._observation_table is env._observation_table is env_module._observation_table(10)
+
+
 def test_positions_match_internal_cells():
     env = PredatorPreyEnv()
     env.reset(seed=22)

@@ -184,22 +184,23 @@ def test_compiled_rules_replay_the_interpreted_env():
 def test_play_step_is_the_interpreted_step(bit_generator, grid_size, relocate_on_collision):
     """The ParallelEnv's compiled entry point draws what ``rules.step`` interpreted draws from
     a Generator of any bit generator, returns its result, and leaves the Generator in the same
-    state; its positions are ``rules.relative_position``."""
+    state; its ``relative`` is ``rules.relative_configuration``."""
     g = grid_size
     neighbors = rules.neighbor_table(g)
     neighbor_array = np.array(neighbors, dtype=np.int64)
     interpreted, compiled = np.random.Generator(bit_generator(9)), np.random.Generator(bit_generator(9))
     addresses = rules.bit_generator_addresses(compiled)
     choices = np.random.default_rng(2)
+    play_step = rules.compiled_play_step()
     events = set()
     prey, p0, p1 = rules.random_start(choices, g * g)
     for _ in range(3000):
         a0, a1 = (int(a) for a in choices.integers(0, 5, size=2))
         expected = rules.step(prey, p0, p1, a0, a1, interpreted, neighbors, g, 0.2, relocate_on_collision)
-        got = rules.play_step(prey, p0, p1, a0, a1, *addresses, neighbor_array, g, 0.2, relocate_on_collision)
+        got = play_step(prey, p0, p1, a0, a1, *addresses, neighbor_array, g, 0.2, int(relocate_on_collision))
         assert got[:5] == expected
         event, _, prey, p0, p1 = expected
-        assert got[5:] == rules.relative_position(p0, prey, g) + rules.relative_position(p1, prey, g)
+        assert got[5] == rules.relative_configuration(prey, p0, p1, g)
         assert all(type(v) is int for v in got)
         events.add(event)
         if event == rules.CAPTURE:
