@@ -273,10 +273,7 @@ class PredatorPreyEnv(ParallelEnv):
         """Global state (int64 array of shape ``(4,)``) of a state index."""
         if isinstance(index, bool) or not isinstance(index, Integral) or not 0 <= index < self.n_states:
             raise ValueError(f"state index must be an integer in [0, {self.n_states}), got {index!r}")
-        g = self.grid_size
-        r0, r1 = rules.index_to_relative(int(index), g)
-        # A relative cell is the predator's cell when the prey stands on cell 0.
-        return np.array(rules.relative_position(r0, 0, g) + rules.relative_position(r1, 0, g), dtype=np.int64)
+        return _observation_pair(*rules.index_to_relative(int(index), self.grid_size), self.grid_size)[0]
 
     def compiled_model(self):
         """The game as a compiled model for ``sparse_learners``' engine (see :mod:`pursuit_env.model`).
@@ -325,7 +322,7 @@ class PredatorPreyEnv(ParallelEnv):
         which ``reset`` and ``step``, from ``rules.play_step``, keep beside ``_cells``)."""
         table = self._observation_table
         if table is None:
-            pair = _observation_pair(self._relative, self.grid_size)
+            pair = _observation_pair(*rules.relative_cells(self._relative, self.grid_size), self.grid_size)
         else:
             pair = table[self._relative].copy()
         n0, n1 = self.possible_agents
@@ -382,11 +379,9 @@ def _validated_action(agent, action):
     return action
 
 
-
-def _observation_pair(relative, grid_size):
-    """Observations of both predators in a :func:`rules.relative_configuration`: int64 ``(2, 4)``,
-    row ``i`` that of ``predator_i`` (its own ``(dx, dy)`` first)."""
-    r0, r1 = divmod(relative, grid_size * grid_size)
+def _observation_pair(r0, r1, grid_size):
+    """Observations of both predators at relative cells ``r0`` and ``r1``: int64 ``(2, 4)``, row
+    ``i`` that of ``predator_i`` (its own ``(dx, dy)`` first)."""
     xy0 = rules.relative_position(r0, 0, grid_size)  # the prey on cell 0: a relative cell is a cell
     xy1 = rules.relative_position(r1, 0, grid_size)
     return np.array((xy0 + xy1, xy1 + xy0), dtype=np.int64)
@@ -394,16 +389,18 @@ def _observation_pair(relative, grid_size):
 
 @functools.cache
 def _observation_table(grid_size):
-    """``table[relative]`` is ``_observation_pair(relative, grid_size)``: int64 ``(n_cells**2, 2, 4)``,
-    read-only, shared by every env of the grid size; None above ``_OBSERVATION_TABLE_LIMIT`` rows.
+    """``table[relative]``: the ``_observation_pair`` of a :func:`rules.relative_configuration`,
+    int64 ``(n_cells**2, 2, 4)``, read-only, shared by every env of the grid size; None above
+    ``_OBSERVATION_TABLE_LIMIT`` rows.
 
     A step copies its row (one 64-byte read) instead of building two arrays from Python
-    ints; 10,000 rows (640 kB, 15 ms to build) on the default grid.
+    ints; 10,000 rows (640 kB, 20-40 ms to build) on the default grid.
     """
     n_configurations = grid_size**4
     if n_configurations > _OBSERVATION_TABLE_LIMIT:
         return None
-    table = np.array([_observation_pair(relative, grid_size) for relative in range(n_configurations)])
+    table = np.array([_observation_pair(*rules.relative_cells(relative, grid_size), grid_size)
+                      for relative in range(n_configurations)])
     table.flags.writeable = False
     return table
 

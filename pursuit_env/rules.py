@@ -10,8 +10,8 @@ and produces identical games.
 The functions are plain Python in the subset numba compiles. ``register_jitable``
 leaves them plain Python when called from Python and lets numba compile them inline
 when they are called from ``numba.njit`` code; there is no second copy of any rule.
-The ParallelEnv steps through :func:`play_step`, the same functions compiled (cached on
-disk with this file, so an edit here recompiles them).
+The ParallelEnv steps through :func:`compiled_play_step`, the same functions compiled
+(cached on disk with this file, so an edit here recompiles them).
 """
 
 import ctypes
@@ -218,6 +218,11 @@ def relative_configuration(prey, p0, p1, grid_size):
     return relative_cell(p0, prey, grid_size) * grid_size * grid_size + relative_cell(p1, prey, grid_size)
 
 
+def relative_cells(relative, grid_size):
+    """Inverse of :func:`relative_configuration`: the predators' relative cells ``(r0, r1)``."""
+    return divmod(relative, grid_size * grid_size)
+
+
 @register_jitable
 def relative_index(r0, r1, n_cells):
     """Index in ``0 .. (n_cells - 1) * (n_cells - 2) - 1`` of the relative cells ``(r0, r1)``.
@@ -337,9 +342,9 @@ def play_step(prey, p0, p1, a0, a1, next_double, state, neighbors, grid_size, st
     return event, failed, prey, p0, p1, relative_configuration(prey, p0, p1, grid_size)
 
 
-# play_step's argument types as the ParallelEnv passes them: Python ints and floats, and the
-# int64 C-contiguous neighbour table.
-PLAY_STEP_SIGNATURE = (int64,) * 7 + (int64[:, ::1], int64, float64, int64)
+# play_step's argument types as the ParallelEnv passes them: Python ints (the two addresses
+# unsigned) and floats, and the int64 C-contiguous neighbour table.
+PLAY_STEP_SIGNATURE = (int64,) * 5 + (types.uintp,) * 2 + (int64[:, ::1], int64, float64, int64)
 
 
 @functools.cache

@@ -601,7 +601,7 @@ def test_observation_table_limit_and_sharing(monkeypatch):
     assert table.shape == (4**4, 2, 4) and not table.flags.writeable
     assert PredatorPreyEnv(grid_size=4)._observation_table is table
     for relative in (0, 17, 4**4 - 1):
-        np.testing.assert_array_equal(table[relative], env_module._observation_pair(relative, 4))
+        np.testing.assert_array_equal(table[relative], env_module._observation_pair(*rules.relative_cells(relative, 4), 4))
     monkeypatch.setattr(env_module, "_OBSERVATION_TABLE_LIMIT", 4**4 - 1)
     assert env_module._observation_table.__wrapped__(4) is None
     env = PredatorPreyEnv()
@@ -635,6 +635,21 @@ def test_state_encoding_is_a_bijection_on_the_default_grid():
         assert r0 != 0 and r1 != 0 and r0 != r1
         seen.add(tuple(s.tolist()))
     assert len(seen) == env.n_states
+
+
+def test_relative_configuration_and_its_inverse_on_every_configuration():
+    """Every (prey, predator_0, predator_1), predators on the prey included: one integer in
+    ``[0, g**4)`` that ``relative_cells`` turns back into both relative cells."""
+    g = 4
+    seen = set()
+    for prey in range(g * g):
+        for c0 in range(g * g):
+            for c1 in range(g * g):
+                relative = rules.relative_configuration(prey, c0, c1, g)
+                assert 0 <= relative < g**4
+                assert rules.relative_cells(relative, g) == (rules.relative_cell(c0, prey, g), rules.relative_cell(c1, prey, g))
+                seen.add(relative)
+    assert len(seen) == g**4  # translation leaves g**4 classes of the g**6 configurations
 
 
 def test_state_index_of_env_state_matches_rules():
