@@ -167,10 +167,9 @@ def shares(scheme, rewards, buffer, n):
         buffer[n + i] = 1.0 / n if total == 0.0 else buffer[n + i] / total
 
 
-@njit(cache=True)
 def scratch_size(n_joint_actions, n_actions):
     """Length of the float64 ``scratch`` buffer that :func:`select` and :func:`update` need."""
-    return max(n_joint_actions, np.max(n_actions), 3 * len(n_actions))
+    return max(int(n_joint_actions), int(np.max(n_actions)), 3 * len(n_actions))
 
 
 @njit(cache=True, inline="always", _nrt=False)
