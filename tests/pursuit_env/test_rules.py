@@ -38,6 +38,11 @@ def step(env, a0, a1):
     return env.step({P0: a0, P1: a1})
 
 
+def relative_xy(cell, prey, g=G):
+    """``(dx, dy)`` of ``cell`` from the prey's, from coordinates (not from the rules)."""
+    return ((cell % g - prey % g) % g, (cell // g - prey // g) % g)
+
+
 # -- capture ------------------------------------------------------------------------
 
 
@@ -526,11 +531,8 @@ def test_observations_and_state_along_random_episodes():
     obs, _ = env.reset(seed=21)
     for _ in range(3000):
         prey, c0, c1 = env._cells
-        x, y = prey % G, prey // G
         for agent, own, other in ((P0, c0, c1), (P1, c1, c0)):
-            mine = ((own % G - x) % G, (own // G - y) % G)
-            theirs = ((other % G - x) % G, (other // G - y) % G)
-            np.testing.assert_array_equal(obs[agent], [*mine, *theirs])
+            np.testing.assert_array_equal(obs[agent], [*relative_xy(own, prey), *relative_xy(other, prey)])
         np.testing.assert_array_equal(obs[P1], obs[P0][[2, 3, 0, 1]])
         np.testing.assert_array_equal(env.state(), obs[P0])
         obs, _, terms, truncs, _ = step(env, int(rng.integers(5)), int(rng.integers(5)))
@@ -539,7 +541,7 @@ def test_observations_and_state_along_random_episodes():
 
 
 def test_every_observation_and_state_is_a_new_array():
-    """The observations come from a shared cache of configurations, but every one handed out
+    """The observations come from a shared table of configurations, but every one handed out
     is a new writable array (Gymnasium's rule: users keep what they are given): returned
     arrays share no memory, across steps that revisit a configuration too, and writing to
     one changes nothing the env returns later."""
@@ -575,8 +577,7 @@ def test_observations_with_and_without_the_table_are_equal(grid_size):
     rng = np.random.default_rng(4)
     for _ in range(1000):
         prey, c0, c1 = tabled._cells
-        mine = ((c0 % g - prey % g) % g, (c0 // g - prey // g) % g)
-        theirs = ((c1 % g - prey % g) % g, (c1 // g - prey // g) % g)
+        mine, theirs = relative_xy(c0, prey, g), relative_xy(c1, prey, g)
         for o in (obs, same):
             np.testing.assert_array_equal(o[P0], [*mine, *theirs])
             np.testing.assert_array_equal(o[P1], [*theirs, *mine])
