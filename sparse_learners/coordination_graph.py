@@ -88,7 +88,7 @@ class CoordinationGraphLearners(TabularLearners):
         self._observation_keys = False
         self._situations = {}  # state key -> situation (see _situation_of)
         self._groups, self._group_index, self._shapes = [], {}, []
-        self._tables, self._n_rows, self._keys = [], [], []
+        self._tables, self._weights, self._n_rows, self._keys = [], [], [], []
         for i in range(len(self.agents)):
             self._add_group((i,))
         if self._exact_contexts:
@@ -106,15 +106,25 @@ class CoordinationGraphLearners(TabularLearners):
 
     # -- representation --
     def _add_group(self, group):
-        """A table for ``group`` (rows: its contexts; columns: its joint actions, row-major)."""
+        """A table for ``group`` (rows: its contexts; columns: its joint actions, row-major)
+        and its weights twin."""
         self._group_index[group] = len(self._groups)
         self._groups.append(group)
         self._shapes.append(tuple(int(self.n_actions[i]) for i in group))
         width = math.prod(int(self.n_actions[i]) for i in group)
         rows = int(self.context.count(group)) if self._exact_contexts else 0
         self._tables.append(np.full((rows, width), self.initial_q))
+        self._weights.append(self._weights_of(self._tables[-1]))
         self._n_rows.append(rows)
         self._keys.append({})
+
+    def _weights_of(self, table):
+        """The weights twin of a rule table: ``exp(rho / T)`` entry by entry (the kernels'
+        :func:`~sparse_learners.kernels.boltzmann_weight`). A component's Boltzmann weight of a
+        joint action is the product of its rules' weights (docs/learners.md)."""
+        weights = np.empty_like(table)
+        kernels.refresh_weights(table, weights, self.temperature)
+        return weights
 
     @property
     def groups(self):
@@ -159,6 +169,7 @@ class CoordinationGraphLearners(TabularLearners):
             if row >= len(table):  # grow by doubling
                 extra = np.full((max(1, len(table)), table.shape[1]), self.initial_q)
                 self._tables[g] = np.concatenate([table, extra])
+                self._weights[g] = np.concatenate([self._weights[g], self._weights_of(extra)])
         return row
 
     def _situation_of(self, state):
@@ -166,7 +177,8 @@ class CoordinationGraphLearners(TabularLearners):
 
         A situation is ``(rules, components)``: ``rules`` a tuple of ``(g, row)`` (the
         coordination groups in the order returned, then the single agents in no group),
-        ``components`` a tuple of ``(agents, rule positions)``."""
+        ``components`` a tuple of ``(agents, rule positions)``, the positions in the canonical
+        order (by highest agent, then lowest)."""
         key = self._encode_state(state)
         found = self._situations.get(key)
         if found is not None:
@@ -189,20 +201,25 @@ class CoordinationGraphLearners(TabularLearners):
                     raise ValueError(f"{where} returned {group}, which is not one of the context's groups")
                 self._add_group(group)
         rules = tuple((self._group_index[group], self._row(self._group_index[group], state, key)) for group in groups)
+        # A component's rules in the canonical order, by highest agent then lowest (the order
+        # a joint value sums them in; the compiled engine builds joint values level by level in it).
         components = tuple(
-            (agents, tuple(p for p, group in enumerate(groups) if group[0] in agents))
+            (agents, tuple(sorted((p for p, group in enumerate(groups) if group[0] in agents),
+                                  key=lambda p: groups[p][::-1])))
             for agents in graphs.components(len(self.agents), groups)
         )
         self._situations[key] = found = (rules, components)
         return found
 
-    def _factors(self, rules, positions):
-        """The factors ``(group, table view)`` of the rules at ``positions`` of a situation."""
+    def _factors(self, rules, positions, tables=None):
+        """The factors ``(group, table view)`` of the rules at ``positions`` of a situation
+        (``tables``: the rule tables, default; or their weights twins)."""
+        tables = self._tables if tables is None else tables
         factors = []
         for p in positions:
             g, row = rules[p]
             group = self._groups[g]
-            factors.append((group, self._tables[g][row].reshape(self._shapes[g])))
+            factors.append((group, tables[g][row].reshape(self._shapes[g])))
         return factors
 
     # -- acting --
@@ -228,7 +245,8 @@ class CoordinationGraphLearners(TabularLearners):
                     raise ValueError(f"Boltzmann exploration enumerates a component's {size} joint actions, more"
                                      f" than enumeration_limit={self.enumeration_limit}: raise the limit or use"
                                      " exploration='epsilon_greedy'")
-                chosen = graphs.boltzmann(factors, agents, self.n_actions, u, self.temperature)
+                chosen = graphs.boltzmann(factors, self._factors(rules, positions, self._weights), agents,
+                                          self.n_actions, u, self.temperature)
             elif mode == kernels.EPSILON_GREEDY and u < self.epsilon:
                 chosen = graphs.unravel(int(u / self.epsilon * size), agents, self.n_actions)
             else:
@@ -323,6 +341,7 @@ class CoordinationGraphLearners(TabularLearners):
             column = self._column(g, actions)
             table = self._tables[g]
             table[row, column] = (1.0 - self.alpha) * table[row, column] + self.alpha * target
+            self._weights[g][row, column] = kernels.boltzmann_weight(table[row, column], self.temperature)
 
     def _bootstrap(self, target, group, next_situation, best, rewards, own_value):
         """``target + gamma * (value at a* = best of the rules of s' inside group) + the
@@ -424,22 +443,26 @@ class CoordinationGraphLearners(TabularLearners):
                    for agents in graphs.components(len(self.agents), pairs))
 
     def _packed_tables(self):
-        """The rule tables as views of one flat float64 array (copied there once): returns
-        ``(flat, offsets, widths)``, group ``g``'s entry ``(r, c)`` at ``offsets[g] + r * widths[g] + c``."""
+        """The rule tables and their weights twins as views of two flat float64 arrays (copied
+        there once): returns ``(flat, flat_weights, offsets, widths)``, group ``g``'s entry
+        ``(r, c)`` at ``offsets[g] + r * widths[g] + c`` of either."""
         flat = getattr(self, "_flat", None)
-        if flat is None or not all(t.base is flat for t in self._tables):
+        if flat is None or not all(t.base is flat for t in self._tables) or not all(
+                w.base is self._flat_weights for w in self._weights):
             flat = np.empty(sum(t.size for t in self._tables))
+            flat_weights = np.empty_like(flat)
             start = 0
-            for g, table in enumerate(self._tables):
-                view = flat[start : start + table.size].reshape(table.shape)
-                view[...] = table
-                self._tables[g] = view
+            for g, (table, weights) in enumerate(zip(self._tables, self._weights)):
+                self._tables[g] = flat[start : start + table.size].reshape(table.shape)
+                self._tables[g][...] = table
+                self._weights[g] = flat_weights[start : start + table.size].reshape(table.shape)
+                self._weights[g][...] = weights
                 start += table.size
-            self._flat = flat
+            self._flat, self._flat_weights = flat, flat_weights
         sizes = np.array([t.size for t in self._tables], dtype=np.int64)
         offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
         widths = np.array([t.shape[1] for t in self._tables], dtype=np.int64)
-        return flat, offsets, widths
+        return flat, self._flat_weights, offsets, widths
 
     def _run_engine(self, model, n_episodes, stats, *, learn, env_rng, rng, starts, max_steps):
         """Episodes in the compiled graph loop (:mod:`sparse_learners.graph_loop`); fills ``stats``."""
@@ -447,20 +470,21 @@ class CoordinationGraphLearners(TabularLearners):
         mode = _EXPLORATION[self.exploration] if learn else kernels.GREEDY
         if starts is None:
             starts = np.empty((0, model.state_size), dtype=np.int64)
-        flat, offsets, widths = self._packed_tables()
+        flat, flat_weights, offsets, widths = self._packed_tables()
         n = len(self.agents)
         group_agents = np.zeros((len(self._groups), max(len(g) for g in self._groups)), dtype=np.int64)
         for g, group in enumerate(self._groups):
             group_agents[g, : len(group)] = group
         group_sizes = np.array([len(g) for g in self._groups], dtype=np.int64)
         pair_groups = np.array([self._group_index[tuple(int(i) for i in p)] for p in graph.pairs], dtype=np.int64)
+        uniform = len(set(int(a) for a in self.n_actions)) == 1
         run_episodes = engine.graph_episode_runner(model.reset, model.step, model.index, graph.active_pairs,
-                                                   graph.context_index)
+                                                   graph.context_index, int(self.n_actions[0]) if uniform else 0)
         pairs = [tuple(int(i) for i in pair) for pair in graph.pairs]
         work = engine.graph_workspace(model.state_size, n, len(pairs), self._largest_component(pairs))
         try:
-            run_episodes(model.data, graph.data, starts, n_episodes, max_steps, env_rng, rng, flat, offsets, widths,
-                         group_agents, group_sizes, pair_groups, self.n_actions, mode, self.temperature,
+            run_episodes(model.data, graph.data, starts, n_episodes, max_steps, env_rng, rng, flat, flat_weights,
+                         offsets, widths, group_agents, group_sizes, pair_groups, self.n_actions, mode, self.temperature,
                          self.epsilon, self._first_ties, learn, self.alpha, self.gamma,
                          kernels.SHARE_SCHEMES[self.shares], work, stats["steps"], stats["returns"],
                          stats["terminated"])
@@ -556,6 +580,7 @@ class CoordinationGraphLearners(TabularLearners):
                 width = math.prod(int(learner.n_actions[i]) for i in learner._groups[g])
                 if table.shape != (learner._n_rows[g], width):
                     raise ValueError(f"table of group {learner._groups[g]} has shape {table.shape}")
+            learner._weights = [learner._weights_of(table) for table in learner._tables]
         except (KeyError, TypeError, ValueError, IndexError) as error:
             raise ValueError(f"{path}: inconsistent learner archive ({error!r})") from error
         return learner

@@ -16,15 +16,17 @@ tables come out bit for bit equal (tests/sparse_learners/test_graph_engine.py pr
   enumerated row-major over its agents, each entry the left-to-right sum of its rules'
   values in rule order, and every decision is the kernels' ``choose`` on that row.
 
-Every rule's table lives in one flat float64 array: group ``g``'s row ``r`` and joint
-action column ``c`` at ``offsets[g] + r * widths[g] + c``.
+Every rule's table lives in one flat float64 array, its weights twin (``exp(rho / T)``) in
+another: group ``g``'s row ``r`` and joint action column ``c`` at ``offsets[g] + r * widths[g] + c``.
 """
+
+import math
 
 from numba import njit
 
 from sparse_learners import kernels
 
-reset = step = index = active_pairs = context_index = CACHE = None  # sparse_learners.engine replaces this line
+reset = step = index = active_pairs = context_index = RUN_ACTIONS = CACHE = None  # sparse_learners.engine replaces this line
 
 
 @njit(nogil=True, cache=CACHE)
@@ -93,105 +95,161 @@ def column(g, actions, group_agents, group_sizes, n_actions):
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
-def joint_values(root, n_rules, rule_groups, rule_rows, roots, flat, offsets, widths, group_agents, group_sizes,
-                 n_actions, n_agents, work):
-    """The joint values of the component of ``root`` into ``joint[0, :size]`` (``graphs.joint_values``:
-    row-major over its agents, lowest slowest; each entry its rules' values summed in rule
-    order, starting from the first), its agents into ``members[:n]``. Returns ``(n, size)``.
-
-    Rules hold one or two agents. Each is gathered once: its row's start in ``flat``, the
-    positions of its agents in the component, and whether it holds the component's last
-    (highest, fastest) agent, whose action is then the last digit of its column. The loop
-    counts through the other agents' actions like an odometer and, for each, runs along
-    the last agent's actions, where every rule's value is a constant or the next entry."""
-    members, position, acts = work[11], work[19], work[20]
-    bases, firsts, seconds, second_counts = work[21], work[22], work[23], work[24]
-    row_bases, steps = work[25], work[26]
-    joint = work[16]
+def gather(root, n_rules, rule_groups, rule_rows, roots, offsets, widths, group_agents, group_sizes, n_actions,
+           n_agents, work):
+    """The component of ``root``: its agents into ``members[:n]`` (ascending; an agent's
+    *position* is its place there) and its rules in the canonical order
+    (``CoordinationGraphLearners._situation_of``: by highest agent, then lowest), each as
+    its row's start in the tables (``bases``) and its lower agent's position (``lowers``;
+    -1 for a single-agent rule); ``level_starts[k] .. level_starts[k + 1] - 1`` are the
+    rules whose highest agent is at position ``k``. Returns ``(n, size)``, ``size`` the
+    component's joint actions."""
+    members, position = work[11], work[19]
+    bases, lowers, level_starts = work[21], work[22], work[23]
     n = 0
     size = 1
     for i in range(n_agents):
         if roots[i] == root:
             position[i] = n
             members[n] = i
-            acts[n] = 0
             n += 1
             size *= n_actions[i]
-    last = n - 1
-    n_last = n_actions[members[last]]
     n_factors = 0
-    for k in range(n_rules):
-        g = rule_groups[k]
-        if roots[group_agents[g, 0]] != root:
-            continue
-        bases[n_factors] = offsets[g] + rule_rows[k] * widths[g]
-        firsts[n_factors] = position[group_agents[g, 0]]
-        if group_sizes[g] == 2:
-            seconds[n_factors] = position[group_agents[g, 1]]
-            second_counts[n_factors] = n_actions[group_agents[g, 1]]
-        else:
-            seconds[n_factors] = -1
-            second_counts[n_factors] = 1
-        # along the last agent: +1 a step if the rule holds it (its column's last digit), else 0
-        steps[n_factors] = 1 if seconds[n_factors] == last or (seconds[n_factors] < 0 and firsts[n_factors] == last) \
-            else 0
-        n_factors += 1
-    for outer in range(size // n_last):
-        for f in range(n_factors):
-            if steps[f] == 0:
-                c = acts[firsts[f]] * second_counts[f]
-                if seconds[f] >= 0:
-                    c += acts[seconds[f]]
-            elif seconds[f] >= 0:
-                c = acts[firsts[f]] * second_counts[f]
-            else:
-                c = 0
-            row_bases[f] = bases[f] + c
-        start = outer * n_last
-        for a in range(n_last):
-            total = flat[row_bases[0] + steps[0] * a]
-            for f in range(1, n_factors):
-                total = total + flat[row_bases[f] + steps[f] * a]
-            joint[0, start + a] = total
-        m = last - 1
-        while m >= 0:  # the next actions of the other agents, the later agents faster
-            acts[m] += 1
-            if acts[m] < n_actions[members[m]]:
-                break
-            acts[m] = 0
-            m -= 1
+    for level in range(n):
+        level_starts[level] = n_factors
+        for k in range(n_rules):
+            g = rule_groups[k]
+            if group_agents[g, group_sizes[g] - 1] != members[level]:
+                continue
+            base = offsets[g] + rule_rows[k] * widths[g]
+            lower = position[group_agents[g, 0]] if group_sizes[g] == 2 else -1
+            f = n_factors
+            while f > level_starts[level] and lowers[f - 1] > lower:  # insertion: ascending lower agent
+                bases[f], lowers[f] = bases[f - 1], lowers[f - 1]
+                f -= 1
+            bases[f], lowers[f] = base, lower
+            n_factors += 1
+    level_starts[n] = n_factors
     return n, size
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
-def decide(n_rules, rule_groups, rule_rows, flat, offsets, widths, group_agents, group_sizes, n_actions, n_agents,
-           uniforms, mode, temperature, epsilon, first_ties, work, actions_out):
+def enumerate_joint(source, multiply, first_maximum, n, n_actions, work, out):
+    """Over the component :func:`gather` described, row-major over its agents (lowest
+    slowest), each joint action's rules' entries of ``source`` combined in the canonical
+    rule order starting from the first: summed (``source`` the tables:
+    ``graphs.joint_values``) or, with ``multiply``, multiplied (the weights twins: a joint
+    action's Boltzmann weight). Writes them to ``out[0, :size]`` and returns
+    ``(their sum in index order, -1)``; with ``first_maximum`` writes nothing and returns
+    ``(0.0, index of the first maximal entry)`` (``kernels.choose``'s greedy first ties).
+
+    Built level by level: the combination over the agents at positions ``0 .. k`` extends
+    that over ``0 .. k - 1`` by the rules whose highest agent is at ``k``, so a rule is
+    looked up once per prefix of the agents it spans rather than once per joint action."""
+    members, digits = work[11], work[20]
+    bases, lowers, level_starts = work[21], work[22], work[23]
+    levels, run = work[27], work[18]
+    total_out = 0.0
+    best, best_value = -1, 0.0
+    started = False  # whether a rule has been combined yet (an earlier level holds values)
+    previous, current = 0, 0  # where the previous and this level's values start in ``levels``
+    prefixes = 1  # joint actions of the agents before this level
+    for level in range(n):
+        d = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[level]]  # a constant: the runs unroll
+        first, end = level_starts[level], level_starts[level + 1]
+        last = level == n - 1
+        if first == end and not started:
+            prefixes *= d
+            continue
+        for j in range(level):
+            digits[j] = 0
+        for p in range(prefixes):
+            # run[:d]: this prefix followed by each action of the level's agent
+            r = first
+            if started:
+                value = levels[previous + p]
+                for a in range(d):
+                    run[a] = value
+            else:
+                row = bases[r] + (digits[lowers[r]] * d if lowers[r] >= 0 else 0)
+                for a in range(d):
+                    run[a] = source[row + a]
+                r += 1
+            while r < end:
+                row = bases[r] + (digits[lowers[r]] * d if lowers[r] >= 0 else 0)
+                if multiply:
+                    for a in range(d):
+                        run[a] = run[a] * source[row + a]
+                else:
+                    for a in range(d):
+                        run[a] = run[a] + source[row + a]
+                r += 1
+            start = p * d
+            if not last:
+                for a in range(d):
+                    levels[current + start + a] = run[a]
+            elif first_maximum:
+                for a in range(d):
+                    if best < 0 or run[a] > best_value:
+                        best, best_value = start + a, run[a]
+            else:
+                for a in range(d):
+                    out[0, start + a] = run[a]
+                    total_out += run[a]
+            m = level - 1
+            while m >= 0:  # the next prefix: the later agents faster
+                digits[m] += 1
+                if digits[m] < (RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[m]]):
+                    break
+                digits[m] = 0
+                m -= 1
+        started = True
+        previous = current
+        current += prefixes * d
+        prefixes *= d
+    return total_out, best
+
+
+@njit(inline="always", _nrt=False, cache=CACHE)
+def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
+           n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, work, actions_out):
     """Each component's joint action into ``actions_out`` (``CoordinationGraphLearners._select``),
     decided with its lowest agent's uniform; greedy with first ties, the next state's
-    ``a*`` (``_greedy_next``: no uniform is used)."""
+    ``a*`` (``_greedy_next``: no uniform is used). Boltzmann weighs a joint action by the
+    product of its rules' weights (``graphs.boltzmann``); only should they overflow or all
+    underflow are the joint values enumerated too, for ``kernels.choose``'s fallback."""
     roots, members = work[10], work[11]
     joint, weights, scratch = work[16], work[17], work[18]
     find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots)
     for root in range(n_agents):
         if roots[root] != root:
             continue
-        n, size = joint_values(root, n_rules, rule_groups, rule_rows, roots, flat, offsets, widths, group_agents,
-                               group_sizes, n_actions, n_agents, work)
-        if mode == kernels.BOLTZMANN:
-            for a in range(size):
-                weights[0, a] = kernels.boltzmann_weight(joint[0, a], temperature)
-        a = kernels.choose(joint, weights, 0, size, uniforms[root], mode, temperature, epsilon, scratch, first_ties)
+        n, size = gather(root, n_rules, rule_groups, rule_rows, roots, offsets, widths, group_agents, group_sizes,
+                         n_actions, n_agents, work)
+        if mode == kernels.GREEDY and first_ties:
+            a = enumerate_joint(flat, False, True, n, n_actions, work, joint)[1]
+        else:
+            if mode == kernels.BOLTZMANN:
+                total = enumerate_joint(flat_weights, True, False, n, n_actions, work, weights)[0]
+                if not (0.0 < total < math.inf):
+                    enumerate_joint(flat, False, False, n, n_actions, work, joint)
+            else:
+                enumerate_joint(flat, False, False, n, n_actions, work, joint)
+            a = kernels.choose(joint, weights, 0, size, uniforms[root], mode, temperature, epsilon, scratch,
+                               first_ties)
         for m in range(n - 1, -1, -1):
             actions_out[members[m]] = a % n_actions[members[m]]
             a //= n_actions[members[m]]
 
 
 @njit(nogil=True, _nrt=False, cache=CACHE)
-def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, offsets, widths, group_agents,
+def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, flat_weights, offsets, widths,
+         group_agents,
          group_sizes, pair_groups, n_actions, mode, temperature, epsilon, first_ties, learn, alpha, gamma,
          share_scheme, work, out_steps, out_returns, out_terminated):
     """Run ``n_episodes`` episodes; learn from them if ``learn``. As
-    :func:`sparse_learners.episode_loop.loop`, for the rule tables in ``flat`` (group ``g``'s
+    :func:`sparse_learners.episode_loop.loop`, for the rule tables in ``flat`` and their
+    weights twins in ``flat_weights`` (``exp(rho / T)``, kept up to date) (group ``g``'s
     table at ``offsets[g]``, ``widths[g]`` joint actions a row; its agents
     ``group_agents[g, :group_sizes[g]]``; ``pair_groups[p]`` the group of the compiled graph's
     pair ``p``). ``work`` is a :func:`sparse_learners.engine.graph_workspace`. Returns 0."""
@@ -213,8 +271,8 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, of
         while True:
             for i in range(n_agents):
                 uniforms[i] = rng.random()
-            decide(n_rules, rule_groups, rule_rows, flat, offsets, widths, group_agents, group_sizes, n_actions,
-                   n_agents, uniforms, mode, temperature, epsilon, first_ties, work, actions)
+            decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
+                   n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, work, actions)
             terminated = step(state, actions, env_rng, data, rewards)
             steps += 1
             global_reward = 0.0
@@ -227,11 +285,13 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, of
                                    next_groups, next_rows)
             if learn:
                 if not terminated:  # a*: greedy, first ties (the uniforms are not used)
-                    decide(n_next, next_groups, next_rows, flat, offsets, widths, group_agents, group_sizes,
-                           n_actions, n_agents, uniforms, kernels.GREEDY, temperature, epsilon, True, work, best)
-                update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat, offsets,
+                    decide(n_next, next_groups, next_rows, flat, flat_weights, offsets, widths, group_agents,
+                           group_sizes, n_actions, n_agents, uniforms, kernels.GREEDY, temperature, epsilon, True,
+                           work, best)
+                update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat,
+                       flat_weights, offsets,
                        widths, group_agents, group_sizes, n_actions, n_agents, actions, best, rewards, global_reward,
-                       alpha, gamma, share_scheme, values, targets, agent_values)
+                       alpha, gamma, share_scheme, temperature, values, targets, agent_values)
             if terminated or steps >= max_steps:
                 break
             n_rules = n_next
@@ -292,9 +352,9 @@ def share(share_scheme, g, h, shared, group_agents, group_sizes, rewards, agent_
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
-def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat, offsets, widths,
-           group_agents, group_sizes, n_actions, n_agents, actions, best, rewards, global_reward, alpha, gamma,
-           share_scheme, values, targets, agent_values):
+def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat, flat_weights, offsets,
+           widths, group_agents, group_sizes, n_actions, n_agents, actions, best, rewards, global_reward, alpha, gamma,
+           share_scheme, temperature, values, targets, agent_values):
     """Every active rule's update (``CoordinationGraphLearners._learn``, formulas in
     docs/learners.md), ``best`` the greedy joint action of the next state (unused if
     ``terminated``). Every target is computed before any value changes."""
@@ -353,3 +413,4 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
         g = rule_groups[k]
         c = offsets[g] + rule_rows[k] * widths[g] + column(g, actions, group_agents, group_sizes, n_actions)
         flat[c] = (1.0 - alpha) * flat[c] + alpha * targets[k]
+        flat_weights[c] = kernels.boltzmann_weight(flat[c], temperature)

@@ -71,20 +71,21 @@ def _broadcast_shape(group, scope, n_actions):
     return tuple(int(n_actions[i]) if i in group else 1 for i in scope)
 
 
-def joint_values(factors, agents, n_actions):
+def joint_values(factors, agents, n_actions, combine=np.add):
     """The sum of ``factors`` over the joint actions of ``agents`` (a group holding every
     factor's group): float64 of shape ``tuple(n_actions[i] for i in agents)``.
 
     Summed in the order of ``factors``, starting from the first table itself (a single
     factor's joint values are its table, bit for bit; a single factor over ``agents`` is
-    returned as it is, not copied)."""
+    returned as it is, not copied). ``combine=np.multiply`` gives the product instead (of
+    weights tables: a joint action's Boltzmann weight)."""
     if len(factors) == 1 and tuple(factors[0][0]) == tuple(agents):
         return factors[0][1]
     shape = tuple(int(n_actions[i]) for i in agents)
     total = None
     for group, table in factors:
         laid = np.reshape(table, _broadcast_shape(group, agents, n_actions))
-        total = np.broadcast_to(laid, shape).astype(np.float64) if total is None else total + laid
+        total = np.broadcast_to(laid, shape).astype(np.float64) if total is None else combine(total, laid)
     return np.zeros(shape) if total is None else total
 
 
@@ -227,13 +228,17 @@ def max_plus(factors, agents, n_actions, uniforms, first_ties=False, iterations=
     return best_actions, best_value
 
 
-def boltzmann(factors, agents, n_actions, u, temperature):
+def boltzmann(factors, weight_factors, agents, n_actions, u, temperature):
     """A joint action of ``agents`` drawn with ``P(a) = exp(Q(a) / T) / sum_b exp(Q(b) / T)``
     over the enumerated joint table (Eq. 7 over the component), with one uniform ``u``
-    (:func:`sparse_learners.kernels.choose`). Returns a dict agent -> action."""
+    (:func:`sparse_learners.kernels.choose`). ``weight_factors``: the same factors' weights
+    tables (``exp(table / T)`` entry by entry); a joint action's weight is their product in
+    factor order (no exponential per joint action), and should those weights overflow or
+    all underflow, :func:`~sparse_learners.kernels.choose` recomputes them from the joint
+    values. Returns a dict agent -> action."""
     flat = joint_values(factors, agents, n_actions).reshape(1, -1)
-    weights = np.empty_like(flat)
-    kernels.refresh_weights(flat, weights, temperature)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):  # inf or nan: choose's fallback
+        weights = joint_values(weight_factors, agents, n_actions, np.multiply).reshape(1, -1)
     index = kernels.choose(flat, weights, 0, flat.shape[1], u, kernels.BOLTZMANN, temperature, 0.0,
                            np.empty(flat.shape[1]))
     return unravel(int(index), agents, n_actions)

@@ -17,7 +17,7 @@ from sparse_helpers import ExactTableEnv, TableEnv
 
 from pursuit_env import GroupContexts, PredatorPreyEnv, close_to_coordinate, coordinating_pairs, rules
 from pursuit_env.model import active_pairs, context_index
-from sparse_learners import CoordinationGraphLearners, SparseTabularLearners, engine
+from sparse_learners import CoordinationGraphLearners, SparseTabularLearners, engine, kernels
 
 PARAMS = {
     "boltzmann": {},
@@ -311,6 +311,26 @@ def test_ring_game_engine_equals_generic(params):
     assert stats["terminated"].any() and not stats["terminated"].all()
     learner, _ = ring_learner(params)
     assert all(t.tobytes() != u for t, u in zip(learner._tables, tables_c))  # every table moved
+
+
+def test_weights_twins_and_their_overflow_engine_equals_generic():
+    """Boltzmann weighs a joint action by the product of its rules' weights twins
+    (exp(rho / T), kept up to date by every update). At T = 0.002 the ring's values overflow
+    them: both paths then fall back to exp((Q - max Q) / T) over the joint values, alike."""
+    results = []
+    for backend in ("python", "compiled"):
+        learner, env = ring_learner("boltzmann", temperature=0.002, initial_q=0.5)
+        stats = learner.learn(env, 60, backend=backend)
+        results.append((learner, stats))
+    (python, stats_p), (compiled, stats_c) = results
+    assert table_bytes(python) == table_bytes(compiled)
+    assert_same_stats(stats_p, stats_c)
+    for learner in (python, compiled):
+        for table, weights in zip(learner._tables, learner._weights):
+            expected = np.empty_like(table)
+            kernels.refresh_weights(table, expected, learner.temperature)
+            assert weights.tobytes() == expected.tobytes()
+    assert any(np.isinf(w).any() for w in compiled._weights)  # the fallback was needed
 
 
 def test_ring_share_schemes_differ():

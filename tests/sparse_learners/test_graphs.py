@@ -117,8 +117,9 @@ def test_boltzmann_is_eq7_over_the_joint_table():
     temperature = 0.7
     flat = graphs.joint_values(factors, (0, 1, 2), n_actions).reshape(-1)
     cumulative = np.cumsum(np.exp(flat / temperature))
+    weight_factors = [(group, np.exp(table / temperature)) for group, table in factors]
     for u in np.linspace(0, 1, 97, endpoint=False):
-        actions = graphs.boltzmann(factors, (0, 1, 2), n_actions, u, temperature)
+        actions = graphs.boltzmann(factors, weight_factors, (0, 1, 2), n_actions, u, temperature)
         expected = int(np.searchsorted(cumulative, u * cumulative[-1], side="right"))
         assert np.ravel_multi_index((actions[0], actions[1], actions[2]), (2, 3, 2)) == expected
 
