@@ -51,10 +51,7 @@ def loop(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, j
     n_agents = len(n_actions)
     state, actions, rewards, uniforms, ind_rows, next_ind_rows, scratch = work
     for episode in range(n_episodes):
-        if starts.shape[0] > 0:
-            for j in range(state.shape[0]):
-                state[j] = starts[episode % starts.shape[0], j]
-        else:
+        if not kernels.given_start(state, starts, episode):
             reset(state, env_rng, data)
         s = index(state, data)
         coordinated = coordinated_of[s]
@@ -64,8 +61,7 @@ def loop(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, j
         episode_return = 0.0
         terminated = False
         while True:
-            for i in range(n_agents):
-                uniforms[i] = rng.random()
+            kernels.draw_uniforms(rng, uniforms)
             kernels.select(joint_q, ind_flat, joint_w, ind_w, n_actions, coordinated, row_of[s], ind_rows,
                            uniforms, mode, temperature, epsilon, actions, scratch, first_ties)
             terminated = step(state, actions, env_rng, data, rewards)

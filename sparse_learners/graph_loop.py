@@ -258,10 +258,7 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
     rule_groups, rule_rows, next_groups, next_rows = work[6], work[7], work[8], work[9]
     values, targets, agent_values = work[13], work[14], work[15]
     for episode in range(n_episodes):
-        if starts.shape[0] > 0:
-            for j in range(state.shape[0]):
-                state[j] = starts[episode % starts.shape[0], j]
-        else:
+        if not kernels.given_start(state, starts, episode):
             reset(state, env_rng, data)
         n_rules = situation(state, graph_data, pair_groups, group_agents, group_sizes, n_agents, work, rule_groups,
                             rule_rows)
@@ -269,8 +266,7 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
         episode_return = 0.0
         terminated = False
         while True:
-            for i in range(n_agents):
-                uniforms[i] = rng.random()
+            kernels.draw_uniforms(rng, uniforms)
             decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
                    n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, work, actions)
             terminated = step(state, actions, env_rng, data, rewards)

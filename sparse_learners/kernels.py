@@ -123,6 +123,25 @@ def choose(table, weights, r, n, u, mode, temperature, epsilon, scratch, first_t
     return _greedy(table, r, n, u, first_ties)
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def given_start(state, starts, episode):
+    """Copy episode ``episode``'s start, ``starts[episode % len(starts)]`` (int64
+    ``(n_starts, state_size)``), into ``state`` and return True; with no rows in ``starts``
+    return False (the loop then resets the game). The compiled loops' episode start."""
+    if starts.shape[0] == 0:
+        return False
+    for j in range(state.shape[0]):
+        state[j] = starts[episode % starts.shape[0], j]
+    return True
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def draw_uniforms(rng, uniforms):
+    """One uniform in ``[0, 1)`` per agent from ``rng``, in agent order (a decision's numbers)."""
+    for i in range(uniforms.shape[0]):
+        uniforms[i] = rng.random()
+
+
 @njit(cache=True, inline="always")
 def joint_index(actions, n_actions):
     """Row-major index of the joint action ``actions`` (``a_0`` slowest)."""
