@@ -16,10 +16,12 @@ Three interchangeable maximisers find a joint action of maximal value:
 - :func:`variable_elimination`: exact for any graph; time and memory grow with the largest
   table built while eliminating (:func:`elimination_order` predicts it);
 - :func:`max_plus`: payoff propagation (Kok & Vlassis, JMLR 2006), approximate on graphs
-  with cycles, exact on trees (given a unique maximum and enough iterations).
+  with cycles, exact on trees (given a unique maximum and enough iterations); a wrapper of
+  :func:`max_plus_kernel`, compiled and allocation-free, which the compiled engine calls.
 
 :func:`boltzmann` samples a component's joint action from ``P(a) ~ exp(Q(a) / T)`` by
-enumeration. Decisions use the kernels' rules (:func:`sparse_learners.kernels.choose`):
+enumeration; :func:`boltzmann_max_plus` approximates it beyond enumeration from max-plus's
+beliefs. Decisions use the kernels' rules (:func:`sparse_learners.kernels.choose`):
 one uniform ``u`` in ``[0, 1)`` per agent and decision; an enumerated decision uses the
 uniform of the component's lowest agent (the paper's shared random number); ties between
 maximal entries are broken as the kernels break them: the ``int(u * k)``-th of the ``k``
@@ -29,6 +31,7 @@ maximal entries (row-major), or with ``first_ties`` the first.
 import math
 
 import numpy as np
+from numba import njit
 
 from sparse_learners import kernels
 
@@ -175,6 +178,237 @@ def variable_elimination(factors, agents, n_actions, uniforms, first_ties=False,
     return actions, value_of(factors, actions)
 
 
+def pack_factors(factors, agents, n_actions):
+    """The factor arrays of :func:`max_plus_kernel` for ``factors`` over the component
+    ``agents`` (ascending; position ``m`` is agent ``agents[m]``).
+
+    Returns ``(action_counts, factor_sizes, factor_positions, factor_bases, flat)``: int64
+    ``(n,)``, ``(F,)``, ``(F, G)`` (``G`` the largest group, at least 1; unused slots 0) and
+    ``(F,)``, and float64 ``flat``, the tables row-major one after another (factor ``f``'s
+    from ``factor_bases[f]``). Raises ``ValueError`` for a group reaching outside
+    ``agents`` or a table whose shape is not its group's actions."""
+    position = {int(i): m for m, i in enumerate(agents)}
+    action_counts = np.array([int(n_actions[i]) for i in agents], dtype=np.int64)
+    width = max([len(group) for group, _ in factors], default=1)
+    factor_sizes = np.zeros(len(factors), dtype=np.int64)
+    factor_positions = np.zeros((len(factors), width), dtype=np.int64)
+    factor_bases = np.zeros(len(factors), dtype=np.int64)
+    tables, base = [], 0
+    for f, (group, table) in enumerate(factors):
+        outside = [int(i) for i in group if int(i) not in position]
+        if outside:
+            raise ValueError(f"factor {f}'s group {tuple(group)} holds agents {outside}, outside the component"
+                             f" {tuple(agents)}")
+        shape = tuple(int(n_actions[i]) for i in group)
+        table = np.asarray(table, dtype=np.float64)
+        if table.shape != shape:
+            raise ValueError(f"factor {f}'s table has shape {table.shape}; its group {tuple(group)} needs {shape}")
+        factor_sizes[f] = len(group)
+        factor_positions[f, : len(group)] = [position[int(i)] for i in group]
+        factor_bases[f] = base
+        tables.append(table.reshape(-1))
+        base += table.size
+    flat = np.concatenate(tables) if tables else np.zeros(0)
+    return action_counts, factor_sizes, factor_positions, factor_bases, flat
+
+
+def max_plus_workspace(n, n_factors, max_group_size, max_actions):
+    """Work arrays for :func:`max_plus_kernel` on components of up to ``n`` agents,
+    ``n_factors`` factors of up to ``max_group_size`` agents and ``max_actions`` actions an
+    agent: ``(messages, beliefs, towards, scratch, holders, acts)`` with the shapes the
+    kernel's docstring states (:func:`sample_beliefs` can take ``towards`` as its
+    ``weights``: it has ``n`` rows)."""
+    n_factors, max_group_size = max(int(n_factors), 1), max(int(max_group_size), 1)
+    return (np.zeros((2, n_factors, max_group_size, max_actions)), np.zeros((n, max_actions)),
+            np.zeros((n, max_actions)), np.zeros(max(max_actions, max_group_size)),
+            np.zeros((n, n_factors, 2), dtype=np.int64), np.zeros(max_group_size + 2 * n, dtype=np.int64))
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def _send(f, size, action_counts, factor_positions, c, flat, new, messages, towards, scratch, acts):
+    """Factor ``f``'s messages before normalisation, into ``messages[new, f, k, :]`` (which
+    hold -inf): for each slot ``k`` the maximum over the table's entries (``flat`` from
+    ``c``, row-major) of ``entry + (sum_{o != k} towards[o, a_o], in slot order)``."""
+    last = size - 1
+    n_last = action_counts[factor_positions[f, last]]
+    if size == 2:  # the common case, slot 0's running maximum kept in a register (2-3x faster)
+        for a in range(action_counts[factor_positions[f, 0]]):
+            q = towards[0, a]
+            top = -math.inf
+            for b in range(n_last):
+                t = flat[c]
+                c += 1
+                if t + towards[1, b] > top:
+                    top = t + towards[1, b]
+                if t + q > messages[new, f, 1, b]:
+                    messages[new, f, 1, b] = t + q
+            messages[new, f, 0, a] = top
+        return
+    # Any size: an odometer over the slots before the last (acts[:last]), and along the last
+    # agent's actions; what the slots before the last add to slot k's sum (scratch[k], and
+    # r_last for the last slot) is summed once per run along the last agent.
+    runs = 1
+    for k in range(last):
+        runs *= action_counts[factor_positions[f, k]]
+        acts[k] = 0
+    for _ in range(runs):
+        r_last = 0.0
+        for o in range(last):
+            r_last += towards[o, acts[o]]
+        for k in range(last):
+            r = 0.0
+            for o in range(last):
+                if o != k:
+                    r += towards[o, acts[o]]
+            scratch[k] = r
+        for b in range(n_last):
+            t = flat[c]
+            c += 1
+            if t + r_last > messages[new, f, last, b]:
+                messages[new, f, last, b] = t + r_last
+            for k in range(last):
+                v = t + (scratch[k] + towards[last, b])
+                if v > messages[new, f, k, acts[k]]:
+                    messages[new, f, k, acts[k]] = v
+        k = last - 1
+        while k >= 0:
+            acts[k] += 1
+            if acts[k] < action_counts[factor_positions[f, k]]:
+                break
+            acts[k] = 0
+            k -= 1
+
+
+@njit(cache=True, _nrt=False)
+def max_plus_kernel(n, action_counts, n_factors, factor_sizes, factor_positions, factor_bases, flat, uniforms,
+                    first_ties, iterations, messages, beliefs, towards, scratch, holders, acts, actions_out):
+    """Max-plus on one component (the semantics: :func:`max_plus`); returns the value of the
+    joint action written to ``actions_out[:n]`` (int64, by position).
+
+    Allocates nothing and creates no array views, so the compiled engine's loop (compiled
+    without reference counting) can call it. Inputs:
+
+    - the component's ``n`` agents are positions ``0 .. n - 1``; ``action_counts[m]`` (int64)
+      the actions of position ``m``, ``uniforms[m]`` its tie-breaking uniform (or the first
+      maximal action with ``first_ties``); ``iterations >= 1`` rounds at most;
+    - factor ``f < n_factors`` holds ``factor_sizes[f]`` positions ``factor_positions[f, k]``
+      (its table's axes, in order; int64 ``(>= n_factors, G)``) and its table is
+      ``flat[factor_bases[f] + c]``, ``c`` the row-major index of its agents' actions
+      (first slowest), as :func:`pack_factors` and the engine lay rule tables out.
+
+    Work arrays (caller-allocated, :func:`max_plus_workspace`; ``A`` the most actions of a
+    position, ``G`` the largest factor):
+
+    - ``messages`` float64 ``(2, >= n_factors, >= G, >= A)``: ``messages[r % 2, f, k, a]``
+      the message of factor ``f`` to its ``k``-th agent before round ``r``, the other half
+      the round's new messages;
+    - ``beliefs`` float64 ``(>= n, >= A)``: on return ``beliefs[m, :action_counts[m]]`` is
+      position ``m``'s belief after the last round;
+    - ``towards`` float64 ``(>= G, >= A)``: ``q_jf`` for the agents of the factor at hand;
+    - ``scratch`` float64 ``(>= max(A, G),)``; ``holders`` int64 ``(>= n, >= n_factors, 2)``:
+      ``holders[m, t]`` = (factor, slot) of the ``t``-th factor holding position ``m``;
+    - ``acts`` int64 ``(>= G + 2 n,)``: an odometer over a factor's entries (``[:G]``), the
+      round's joint action (``[G : G + n]``) and how many factors hold each position
+      (``[G + n : G + 2 n]``).
+    """
+    width = factor_positions.shape[1]
+    joint = width
+    held = width + n
+    for m in range(n):
+        acts[held + m] = 0
+    for f in range(n_factors):
+        for k in range(factor_sizes[f]):
+            m = factor_positions[f, k]
+            holders[m, acts[held + m], 0] = f
+            holders[m, acts[held + m], 1] = k
+            acts[held + m] += 1
+            for a in range(action_counts[m]):
+                messages[0, f, k, a] = 0.0
+    best = -math.inf
+    old = 0
+    for r in range(iterations):
+        new = 1 - old
+        converged = True
+        for f in range(n_factors):
+            size = factor_sizes[f]
+            for k in range(size):
+                m = factor_positions[f, k]
+                for a in range(action_counts[m]):
+                    messages[new, f, k, a] = -math.inf
+                    towards[k, a] = 0.0
+                if size > 1:  # q_jf, once per agent and round: what m's other factors told it
+                    for t in range(acts[held + m]):
+                        g = holders[m, t, 0]
+                        if g != f:
+                            slot = holders[m, t, 1]
+                            for a in range(action_counts[m]):
+                                towards[k, a] += messages[old, g, slot, a]
+            _send(f, size, action_counts, factor_positions, factor_bases[f], flat, new, messages, towards, scratch,
+                  acts)
+            for k in range(size):
+                count = action_counts[factor_positions[f, k]]
+                total = 0.0
+                for a in range(count):
+                    total += messages[new, f, k, a]
+                mean = total / count
+                for a in range(count):
+                    messages[new, f, k, a] -= mean
+                    if messages[new, f, k, a] != messages[old, f, k, a]:
+                        converged = False
+        for m in range(n):
+            for a in range(action_counts[m]):
+                beliefs[m, a] = 0.0
+            for t in range(acts[held + m]):
+                g, slot = holders[m, t, 0], holders[m, t, 1]
+                for a in range(action_counts[m]):
+                    beliefs[m, a] += messages[new, g, slot, a]
+            acts[joint + m] = kernels.choose(beliefs, beliefs, m, action_counts[m], uniforms[m], kernels.GREEDY, 1.0,
+                                             0.0, scratch, first_ties)
+        value = 0.0
+        for f in range(n_factors):
+            c = 0
+            for k in range(factor_sizes[f]):
+                m = factor_positions[f, k]
+                c = c * action_counts[m] + acts[joint + m]
+            value += flat[factor_bases[f] + c]
+        if r == 0 or value > best:  # anytime: only a strictly better joint action replaces the best
+            best = value
+            for m in range(n):
+                actions_out[m] = acts[joint + m]
+        old = new
+        if converged:
+            break
+    return best
+
+
+@njit(cache=True, _nrt=False)
+def sample_beliefs(n, action_counts, beliefs, weights, uniforms, temperature, scratch, actions_out):
+    """Each position ``m < n`` draws ``actions_out[m]`` from ``P(a) ~ exp(beliefs[m, a] / T)``
+    over its ``action_counts[m]`` actions with its own uniform ``uniforms[m]`` (the kernels'
+    Boltzmann ``choose``; ``weights`` float64 ``(>= n, >= A)`` receives ``exp(b / T)``,
+    ``scratch`` float64 ``(>= A,)``). Allocates nothing, creates no array views."""
+    for m in range(n):
+        for a in range(action_counts[m]):
+            weights[m, a] = kernels.boltzmann_weight(beliefs[m, a], temperature)
+        actions_out[m] = kernels.choose(beliefs, weights, m, action_counts[m], uniforms[m], kernels.BOLTZMANN,
+                                        temperature, 0.0, scratch)
+
+
+def _run_max_plus(factors, agents, n_actions, uniforms, first_ties, iterations):
+    """:func:`max_plus_kernel` on a factor list: ``(packed factors, work arrays, actions by
+    position, value)``."""
+    if iterations < 1:
+        raise ValueError(f"max-plus needs at least one iteration, got {iterations!r}")
+    packed = pack_factors(factors, agents, n_actions)
+    action_counts, factor_sizes, factor_positions = packed[:3]
+    work = max_plus_workspace(len(agents), len(factors), factor_positions.shape[1], int(np.max(action_counts)))
+    by_position = np.array([uniforms[i] for i in agents], dtype=np.float64)
+    actions = np.zeros(len(agents), dtype=np.int64)
+    value = max_plus_kernel(len(agents), action_counts, len(factors), factor_sizes, factor_positions, packed[3],
+                            packed[4], by_position, bool(first_ties), int(iterations), *work, actions)
+    return packed, work, actions, float(value)
+
+
 def max_plus(factors, agents, n_actions, uniforms, first_ties=False, iterations=MAX_PLUS_ITERATIONS):
     """Approximate maximum by max-plus (payoff propagation; Kok & Vlassis, JMLR 2006).
 
@@ -184,47 +418,41 @@ def max_plus(factors, agents, n_actions, uniforms, first_ties=False, iterations=
 
         ``m_fi(a_i) = max over a_f\\i of [ table_f(a_f) + sum_{j in f, j != i} q_jf(a_j) ]``,
 
-    where ``q_jf = sum_{g holds j, g != f} m_gj`` (the previous round's messages), and
-    every message is normalised by subtracting its mean (keeps them bounded on cycles).
-    After each round each agent takes a maximal entry of ``b_i = sum_f m_fi`` (ties broken
-    with ``uniforms[i]``); the best joint action found so far is kept (*anytime*) and
-    returned with its value. Stops after ``iterations`` rounds, or earlier when a round
-    changes no message (a fixed point: always reached on trees). Returns
-    ``(actions, value)`` like :func:`maximise_enumerated`."""
-    if iterations < 1:
-        raise ValueError(f"max-plus needs at least one iteration, got {iterations!r}")
-    holding = {i: [] for i in agents}  # agent -> [(factor, position of the agent in its group)]
-    for f, (group, _) in enumerate(factors):
-        for k, i in enumerate(group):
-            holding[i].append((f, k))
-    messages = [[np.zeros(int(n_actions[i])) for i in group] for group, _ in factors]
-    best_actions, best_value = None, -math.inf
-    for _ in range(iterations):
-        new = []
-        for f, (group, table) in enumerate(factors):
-            towards = [sum((messages[g][k] for g, k in holding[j] if g != f), np.zeros(int(n_actions[j])))
-                       for j in group]
-            sent = []
-            for k in range(len(group)):
-                augmented = np.array(table, dtype=np.float64)
-                for other, q in enumerate(towards):
-                    if other != k:
-                        augmented = augmented + np.reshape(q, _broadcast_shape((group[other],), group, n_actions))
-                m = augmented.max(axis=tuple(a for a in range(len(group)) if a != k)) if len(group) > 1 else augmented
-                sent.append(m - m.mean())
-            new.append(sent)
-        converged = all(np.array_equal(a, b) for old, now in zip(messages, new) for a, b in zip(old, now))
-        messages = new
-        actions = {}
-        for i in agents:
-            belief = sum((messages[f][k] for f, k in holding[i]), np.zeros(int(n_actions[i])))
-            actions[i] = pick_greedy(belief, uniforms[i], first_ties)
-        value = value_of(factors, actions)
-        if value > best_value:
-            best_actions, best_value = actions, value
-        if converged:
-            break
-    return best_actions, best_value
+    where ``q_jf = sum_{g holds j, g != f} m_gj`` (the previous round's messages, in factor
+    order), and every message is normalised by subtracting its mean (keeps them bounded on
+    cycles). After each round each agent takes a maximal entry of its belief
+    ``b_i = sum_f m_fi`` (ties broken with ``uniforms[i]``, as the kernels' greedy rule);
+    the best joint action found so far is kept (*anytime*: only a strictly better one
+    replaces it) and returned with its value. Stops after ``iterations`` rounds, or earlier
+    when a round changes no message (a fixed point: always reached on trees). Returns
+    ``(actions, value)`` like :func:`maximise_enumerated`.
+
+    One implementation: this packs the factors (:func:`pack_factors`) and runs
+    :func:`max_plus_kernel`, which the compiled engine calls too."""
+    _, _, actions, value = _run_max_plus(factors, agents, n_actions, uniforms, first_ties, iterations)
+    return {int(i): int(a) for i, a in zip(agents, actions)}, value
+
+
+def boltzmann_max_plus(factors, agents, n_actions, uniforms, temperature, iterations=MAX_PLUS_ITERATIONS):
+    """Boltzmann exploration on a component too large to enumerate (beyond
+    :data:`ENUMERATION_LIMIT`): a dict agent -> action.
+
+    Runs :func:`max_plus`, then each agent ``i`` independently draws its action from
+    ``P(a_i) ~ exp(b_i(a_i) / T)`` over its final belief with its own uniform
+    ``uniforms[i]`` (:func:`sample_beliefs`). **An approximation** of Eq. 7's joint
+    ``P(a) ~ exp(Q(a) / T)``: on a tree, at convergence, ``b_i`` is agent ``i``'s
+    max-marginal ``max_{a_-i} Q(a_i, a_-i)`` up to a constant (on graphs with cycles only
+    approximately), and the joint Boltzmann distribution is the product of the agents'
+    distributions only when the component's value separates into one term per agent
+    (then this is exactly Eq. 7)."""
+    if not temperature > 0:
+        raise ValueError(f"Boltzmann exploration needs a temperature > 0, got {temperature!r}")
+    packed, work, _, _ = _run_max_plus(factors, agents, n_actions, uniforms, True, iterations)
+    _, beliefs, weights, scratch, _, _ = work
+    by_position = np.array([uniforms[i] for i in agents], dtype=np.float64)
+    actions = np.zeros(len(agents), dtype=np.int64)
+    sample_beliefs(len(agents), packed[0], beliefs, weights, by_position, float(temperature), scratch, actions)
+    return {int(i): int(a) for i, a in zip(agents, actions)}
 
 
 def boltzmann(factors, agents, n_actions, u, temperature):

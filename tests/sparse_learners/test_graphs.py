@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from sparse_learners import graphs, kernels
 
@@ -260,11 +261,15 @@ def cyclic_gap_study(seed=7, n_graphs=200, n_agents=8, n_edges=14, n_actions=3, 
     return exact, float(np.mean(gaps)), float(np.max(gaps))
 
 
-def test_max_plus_gap_on_cyclic_graphs_is_as_documented():
-    """The figures in docs/learners.md ("Max-plus on graphs with cycles"): 200 random
-    connected graphs of 8 three-action agents and 14 pairs (7 independent cycles)."""
-    exact, mean_gap, worst_gap = cyclic_gap_study()
-    assert (exact, round(mean_gap, 4), round(worst_gap, 4)) == (184, 0.0111, 0.6101)
+@pytest.mark.parametrize("n_agents, n_actions, n_edges, figures", [
+    (8, 3, 14, (184, 0.0111, 0.6101)),  # 7 independent cycles
+    (8, 5, 28, (79, 0.1161, 0.8925)),  # the complete graph of 8 five-action agents (5 ** 8 joint actions)
+])
+def test_max_plus_gap_on_cyclic_graphs_is_as_documented(n_agents, n_actions, n_edges, figures):
+    """Rows of the table in docs/learners.md ("Max-plus on graphs with cycles"), 200 random
+    connected graphs each: (graphs solved exactly, mean gap, worst gap)."""
+    exact, mean_gap, worst_gap = cyclic_gap_study(n_agents=n_agents, n_edges=n_edges, n_actions=n_actions)
+    assert (exact, round(mean_gap, 4), round(worst_gap, 4)) == figures
 
 
 def test_max_plus_anytime_never_worse_than_its_first_round():
@@ -281,3 +286,162 @@ def test_max_plus_anytime_never_worse_than_its_first_round():
 def test_max_plus_needs_an_iteration():
     with pytest.raises(ValueError, match="at least one iteration"):
         graphs.max_plus([((0,), np.zeros(2))], (0,), [2], [0.5], iterations=0)
+
+
+def test_max_plus_rejects_factors_that_do_not_fit_the_component():
+    with pytest.raises(ValueError, match=r"factor 1's table has shape \(2, 2\); its group \(0, 1\) needs \(2, 3\)"):
+        graphs.max_plus([((0,), np.zeros(2)), ((0, 1), np.zeros((2, 2)))], (0, 1), [2, 3], [0.5, 0.5])
+    with pytest.raises(ValueError, match=r"holds agents \[2\], outside the component \(0, 1\)"):
+        graphs.max_plus([((0, 2), np.zeros((2, 2)))], (0, 1), [2, 2, 2], [0.5] * 3)
+
+
+# -- the compiled kernel, as the engine calls it --
+
+@njit(_nrt=False)
+def kernel_without_reference_counting(n, action_counts, n_factors, factor_sizes, factor_positions, factor_bases,
+                                      flat, uniforms, first_ties, iterations, messages, beliefs, towards, scratch,
+                                      holders, acts, actions_out):
+    """max_plus_kernel inside a function compiled as the engine's loop is (no NRT)."""
+    return graphs.max_plus_kernel(n, action_counts, n_factors, factor_sizes, factor_positions, factor_bases, flat,
+                                  uniforms, first_ties, iterations, messages, beliefs, towards, scratch, holders,
+                                  acts, actions_out)
+
+
+def run_kernel(factors, agents, n_actions, uniforms, first_ties=False, iterations=graphs.MAX_PLUS_ITERATIONS,
+               spare=0):
+    """max_plus_kernel through kernel_without_reference_counting, the engine's way:
+    ``spare`` extra agents, factors, slots and actions in every array (as a workspace sized
+    for the largest component), which start as NaN or -1 (leftovers of other components).
+    Returns ``(actions by position, value, beliefs by position)``."""
+    counts, sizes, positions, bases, flat = graphs.pack_factors(factors, agents, n_actions)
+    n, n_factors = len(agents), len(factors)
+    work = graphs.max_plus_workspace(n + spare, n_factors + spare, positions.shape[1] + spare,
+                                     int(counts.max()) + spare)
+    for array in work:
+        array.fill(np.nan if array.dtype == np.float64 else -1)
+    padded = np.zeros((n_factors + spare, positions.shape[1] + spare), dtype=np.int64)
+    padded[:n_factors, : positions.shape[1]] = positions
+    actions = np.full(n + spare, -1, dtype=np.int64)
+    value = kernel_without_reference_counting(
+        n, np.append(counts, np.full(spare, 7)), n_factors, np.append(sizes, np.ones(spare, np.int64)), padded,
+        np.append(bases, np.zeros(spare, np.int64)), np.append(flat, np.full(spare, np.nan)),
+        np.append([uniforms[i] for i in agents], np.full(spare, 0.5)), first_ties, iterations, *work, actions)
+    beliefs = [work[1][m, : counts[m]].copy() for m in range(n)]
+    assert (actions[n:] == -1).all()
+    return actions[:n], value, beliefs
+
+
+def test_kernel_without_reference_counting_is_max_plus_bit_for_bit():
+    """Random pair graphs (cycles included) with every agent's own table, random and tied
+    (integer) tables, both tie rules, 1-12 rounds: the kernel compiled into a no-NRT
+    function, in oversized work arrays full of garbage, returns max_plus's actions and the
+    same value bits."""
+    rng = np.random.default_rng(9)
+    for trial in range(200):
+        n = int(rng.integers(1, 8))
+        n_actions = rng.integers(1, 5, size=n)
+        groups = random_groups(rng, n, int(rng.integers(0, 2 * n)), max_size=2) if n > 1 else []
+        factors = random_factors(rng, groups, n_actions, integers=trial % 2 == 1)
+        uniforms, first_ties, iterations = rng.random(n), bool(trial % 4 >= 2), int(rng.integers(1, 13))
+        agents = tuple(range(n))
+        expected, value = graphs.max_plus(factors, agents, n_actions, uniforms, first_ties, iterations)
+        actions, kernel_value, _ = run_kernel(factors, agents, n_actions, uniforms, first_ties, iterations, spare=2)
+        assert [expected[i] for i in agents] == actions.tolist()
+        assert np.float64(kernel_value).tobytes() == np.float64(value).tobytes()
+        assert value == graphs.value_of(factors, expected)
+
+
+def test_max_plus_pairs_equal_the_any_size_path():
+    """The kernel has a fast path for pair factors. Each pair (i, j) given a one-action
+    agent d of its own, (i, j, d) with table[a_i, a_j, 0] = the pair's, goes through the
+    any-size path with the same sums (d's messages are 0): the same actions of the
+    original agents (d takes action 0) and the same value bits, on random cyclic graphs."""
+    rng = np.random.default_rng(12)
+    for trial in range(100):
+        n = int(rng.integers(2, 8))
+        n_actions = rng.integers(1, 5, size=n)
+        factors = random_factors(rng, random_groups(rng, n, int(rng.integers(1, 2 * n)), max_size=2), n_actions,
+                                 integers=trial % 2 == 1)
+        padded, padded_actions = [], list(n_actions)
+        for group, table in factors:
+            if len(group) == 2:
+                padded_actions.append(1)
+                group, table = (*group, len(padded_actions) - 1), table[:, :, None]
+            padded.append((group, table))
+        uniforms = rng.random(len(padded_actions))
+        expected, value = graphs.max_plus(factors, tuple(range(n)), n_actions, uniforms)
+        found, padded_value = graphs.max_plus(padded, tuple(range(len(padded_actions))), padded_actions, uniforms)
+        assert found == expected | {d: 0 for d in range(n, len(padded_actions))}
+        assert np.float64(padded_value).tobytes() == np.float64(value).tobytes()
+
+
+# -- Boltzmann beyond enumeration: sampling the beliefs --
+
+def test_boltzmann_max_plus_on_separate_agents_is_eq7_by_hand():
+    """Only single-agent factors: Q(a) = Q_0(a_0) + Q_1(a_1) separates, so Eq. 7's joint is
+    the product of exp(Q_i / T) per agent, and each belief is Q_i minus its mean (same
+    distribution). T = 0.5, Q_0 = T ln [1, 3] (P = 1/4, 3/4), Q_1 = T ln [1, 2, 5]
+    (P = 1/8, 2/8, 5/8): agent 0 takes 1 iff u_0 >= 1/4; agent 1 takes 0 below 1/8, 1 below
+    3/8, else 2."""
+    temperature = 0.5
+    factors = [((0,), temperature * np.log([1.0, 3.0])), ((1,), temperature * np.log([1.0, 2.0, 5.0]))]
+    for u0, u1 in itertools.product((np.arange(64) + 0.5) / 64, repeat=2):
+        actions = graphs.boltzmann_max_plus(factors, (0, 1), [2, 3], [u0, u1], temperature)
+        assert actions == {0: int(u0 >= 1 / 4), 1: int(u1 >= 1 / 8) + int(u1 >= 3 / 8)}
+
+
+def test_boltzmann_max_plus_on_separate_agents_is_each_agents_choose():
+    """Random single-agent tables on components up to 6 agents: each agent's action is the
+    kernels' Boltzmann choose on its own table minus its mean (summed left to right), with
+    its own uniform, bit for bit."""
+    rng = np.random.default_rng(10)
+    for _ in range(200):
+        n = int(rng.integers(1, 7))
+        n_actions = rng.integers(1, 6, size=n)
+        factors = random_factors(rng, [], n_actions)
+        uniforms, temperature = rng.random(n), float(rng.uniform(0.1, 2.0))
+        actions = graphs.boltzmann_max_plus(factors, tuple(range(n)), n_actions, uniforms, temperature)
+        for i, (_, table) in enumerate(factors):
+            belief = (table - sum(table.tolist()) / len(table)).reshape(1, -1)
+            weights = np.exp(belief / temperature)
+            assert actions[i] == kernels.choose(belief, weights, 0, len(table), uniforms[i], kernels.BOLTZMANN,
+                                                temperature, 0.0, np.empty(len(table)))
+
+
+def test_boltzmann_max_plus_samples_the_product_of_the_belief_distributions():
+    """A 4-cycle of 3-action agents with their own tables, T = 0.5: over 20,000 draws (fixed
+    seed) every joint action's frequency is within 4 standard errors of the product of the
+    agents' Boltzmann distributions over their final beliefs (which is not Eq. 7's joint:
+    the test also sees them differ)."""
+    rng = np.random.default_rng(11)
+    n_actions, temperature, draws = np.full(4, 3), 0.5, 20_000
+    factors = random_factors(rng, [(0, 1), (1, 2), (2, 3), (0, 3)], n_actions)
+    agents = (0, 1, 2, 3)
+    _, _, beliefs = run_kernel(factors, agents, n_actions, rng.random(4))
+    marginals = [np.exp(b / temperature) / np.exp(b / temperature).sum() for b in beliefs]
+    expected = np.einsum("a,b,c,d->abcd", *marginals).reshape(-1)
+    counts = np.zeros(81)
+    for uniforms in rng.random((draws, 4)):
+        actions = graphs.boltzmann_max_plus(factors, agents, n_actions, uniforms, temperature)
+        counts[np.ravel_multi_index(tuple(actions[i] for i in agents), (3, 3, 3, 3))] += 1
+    frequencies = counts / draws
+    assert np.all(np.abs(frequencies - expected) <= 4 * np.sqrt(expected * (1 - expected) / draws) + 1e-12)
+    joint = np.exp(graphs.joint_values(factors, agents, n_actions).reshape(-1) / temperature)
+    assert np.abs(joint / joint.sum() - expected).max() > 0.05
+
+
+def test_boltzmann_max_plus_needs_a_positive_temperature():
+    with pytest.raises(ValueError, match="temperature > 0, got 0.0"):
+        graphs.boltzmann_max_plus([((0,), np.zeros(2))], (0,), [2], [0.5], 0.0)
+
+
+if __name__ == "__main__":
+    # The tables of docs/learners.md ("Max-plus on graphs with cycles"):
+    # python tests/sparse_learners/test_graphs.py
+    print("agents actions pairs rounds exact mean_gap worst_gap")
+    for n_agents, n_actions, n_edges, iterations in [(8, 3, 14, 1), (8, 3, 14, 3), (8, 3, 14, 10), (8, 3, 14, 30),
+                                                     (8, 3, 28, 10), (6, 5, 9, 10), (6, 5, 15, 10), (8, 5, 14, 10),
+                                                     (8, 5, 28, 10)]:
+        exact, mean_gap, worst_gap = cyclic_gap_study(n_agents=n_agents, n_edges=n_edges, n_actions=n_actions,
+                                                      iterations=iterations)
+        print(f"{n_agents} {n_actions} {n_edges} {iterations} {exact}/200 {mean_gap:.4f} {worst_gap:.4f}")
