@@ -297,7 +297,7 @@ def max_plus_kernel(n, action_counts, n_factors, factor_sizes, factor_positions,
       (first slowest), as :func:`pack_factors` and the engine lay rule tables out.
 
     Work arrays (caller-allocated, :func:`max_plus_workspace`; ``A`` the most actions of a
-    position, ``G`` the largest factor):
+    position, ``G = factor_positions.shape[1]``, at least the largest factor's size):
 
     - ``messages`` float64 ``(2, >= n_factors, >= G, >= A)``: ``messages[r % 2, f, k, a]``
       the message of factor ``f`` to its ``k``-th agent before round ``r``, the other half

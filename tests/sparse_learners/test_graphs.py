@@ -353,25 +353,30 @@ def test_kernel_without_reference_counting_is_max_plus_bit_for_bit():
 
 def test_max_plus_pairs_equal_the_any_size_path():
     """The kernel has a fast path for pair factors. Each pair (i, j) given a one-action
-    agent d of its own, (i, j, d) with table[a_i, a_j, 0] = the pair's, goes through the
-    any-size path with the same sums (d's messages are 0): the same actions of the
-    original agents (d takes action 0) and the same value bits, on random cyclic graphs."""
+    agent d of its own, placed first (d < i < j: the dummies are agents 0 .. P - 1, the
+    original agents shifted by P) with table[0, a_i, a_j] = the pair's, goes through the
+    any-size path with the same sums (d's messages are 0): the same actions of the original
+    agents (each d takes action 0) and the same value bits, on random cyclic graphs."""
     rng = np.random.default_rng(12)
     for trial in range(100):
         n = int(rng.integers(2, 8))
         n_actions = rng.integers(1, 5, size=n)
         factors = random_factors(rng, random_groups(rng, n, int(rng.integers(1, 2 * n)), max_size=2), n_actions,
                                  integers=trial % 2 == 1)
-        padded, padded_actions = [], list(n_actions)
+        shift = sum(len(group) == 2 for group, _ in factors)
+        padded, d = [], 0
         for group, table in factors:
             if len(group) == 2:
-                padded_actions.append(1)
-                group, table = (*group, len(padded_actions) - 1), table[:, :, None]
-            padded.append((group, table))
-        uniforms = rng.random(len(padded_actions))
+                padded.append(((d, group[0] + shift, group[1] + shift), table[None]))
+                d += 1
+            else:
+                padded.append(((group[0] + shift,), table))
+        padded_actions = [1] * shift + list(n_actions)
+        uniforms = rng.random(n)
         expected, value = graphs.max_plus(factors, tuple(range(n)), n_actions, uniforms)
-        found, padded_value = graphs.max_plus(padded, tuple(range(len(padded_actions))), padded_actions, uniforms)
-        assert found == expected | {d: 0 for d in range(n, len(padded_actions))}
+        found, padded_value = graphs.max_plus(padded, tuple(range(shift + n)), padded_actions,
+                                              np.concatenate([np.full(shift, 0.5), uniforms]))
+        assert found == {d: 0 for d in range(shift)} | {i + shift: a for i, a in expected.items()}
         assert np.float64(padded_value).tobytes() == np.float64(value).tobytes()
 
 
