@@ -52,12 +52,14 @@ class CoordinationGraphLearners(TabularLearners):
             default context is: ``"state"`` (``env.state()``; the default when the env has a
             state space) or ``"observations"`` (the tuple of the agents' observations).
         maximiser: how a greedy joint action of a connected component is found:
-            ``"auto"`` (enumeration up to ``enumeration_limit`` joint actions, else variable
-            elimination if its largest table stays within that limit, else max-plus),
-            ``"exact"`` (enumeration or variable elimination, whatever the cost) or
-            ``"max_plus"`` (always, ``max_plus_iterations`` rounds).
-        enumeration_limit: the most joint actions a component may have to be enumerated
-            (Boltzmann exploration needs enumeration).
+            ``"auto"`` (enumeration up to ``enumeration_limit`` joint actions, else max-plus
+            with ``max_plus_iterations`` rounds), ``"exact"`` (enumeration up to the limit,
+            else variable elimination, whatever the cost) or ``"max_plus"`` (always).
+        enumeration_limit: the most joint actions a component may have to be enumerated.
+            Boltzmann exploration is exact (Eq. 7 over the enumerated component) up to it;
+            beyond it each agent draws from its max-plus belief
+            (:func:`~sparse_learners.graphs.boltzmann_max_plus`, an approximation), except
+            with ``maximiser="exact"``, which refuses.
         alpha, gamma, temperature, initial_q, exploration, epsilon, shares, greedy_ties,
         seed, state_encoder: as for :class:`~sparse_learners.TabularLearners`; ``shares``
             splits a next-state rule's value among its agents (see docs/learners.md).
@@ -227,8 +229,7 @@ class CoordinationGraphLearners(TabularLearners):
         size = math.prod(int(self.n_actions[i]) for i in agents)
         if self.maximiser != "max_plus" and size <= self.enumeration_limit:
             return graphs.maximise_enumerated(factors, agents, self.n_actions, uniforms, first_ties)
-        if self.maximiser == "exact" or (self.maximiser == "auto" and graphs.elimination_order(
-                [g for g, _ in factors], agents, self.n_actions)[1] <= self.enumeration_limit):
+        if self.maximiser == "exact":
             return graphs.variable_elimination(factors, agents, self.n_actions, uniforms, first_ties)
         return graphs.max_plus(factors, agents, self.n_actions, uniforms, first_ties, self.max_plus_iterations)
 
@@ -240,11 +241,14 @@ class CoordinationGraphLearners(TabularLearners):
             factors = self._factors(rules, positions)
             u = uniforms[agents[0]]
             size = math.prod(int(self.n_actions[i]) for i in agents)
-            if mode == kernels.BOLTZMANN:
-                if size > self.enumeration_limit:
-                    raise ValueError(f"Boltzmann exploration enumerates a component's {size} joint actions, more"
-                                     f" than enumeration_limit={self.enumeration_limit}: raise the limit or use"
-                                     " exploration='epsilon_greedy'")
+            if mode == kernels.BOLTZMANN and size > self.enumeration_limit:
+                if self.maximiser == "exact":
+                    raise ValueError(f"exact Boltzmann exploration enumerates a component's {size} joint actions,"
+                                     f" more than enumeration_limit={self.enumeration_limit}: raise the limit, use"
+                                     " maximiser='auto' (max-plus beliefs beyond it) or exploration='epsilon_greedy'")
+                chosen = graphs.boltzmann_max_plus(factors, agents, self.n_actions, uniforms, self.temperature,
+                                                   self.max_plus_iterations)
+            elif mode == kernels.BOLTZMANN:
                 chosen = graphs.boltzmann(factors, self._factors(rules, positions, self._weights), agents,
                                           self.n_actions, u, self.temperature)
             elif mode == kernels.EPSILON_GREEDY and u < self.epsilon:
@@ -418,8 +422,6 @@ class CoordinationGraphLearners(TabularLearners):
             return None, "the engine needs an exact context object (groups, count, index)"
         if self.key != "state" or self._custom_keys:
             return None, 'the engine needs key="state" and no state_encoder'
-        if self.maximiser == "max_plus":
-            return None, 'the engine maximises by enumeration only (maximiser="auto" or "exact")'
         model = base.compiled_model()
         graph = getattr(model, "coordination_graph", None)
         graph = None if graph is None else graph(self.coordination, self.context)
@@ -432,9 +434,10 @@ class CoordinationGraphLearners(TabularLearners):
         if missing:
             return None, f"the compiled graph's pair {missing[0]} is not one of the context's groups"
         largest = self._largest_component(pairs)
-        if largest > self.enumeration_limit:
+        if self.maximiser == "exact" and largest > self.enumeration_limit:
             return None, (f"a component may have {largest} joint actions, more than enumeration_limit="
-                          f"{self.enumeration_limit} (the engine enumerates every component; raise the limit)")
+                          f"{self.enumeration_limit}, and the engine has no variable elimination (raise the limit,"
+                          " or use maximiser='auto': max-plus beyond it)")
         return model, None
 
     def _largest_component(self, pairs):
@@ -481,11 +484,14 @@ class CoordinationGraphLearners(TabularLearners):
         run_episodes = engine.graph_episode_runner(model.reset, model.step, model.index, graph.active_pairs,
                                                    graph.context_index, int(self.n_actions[0]) if uniform else 0)
         pairs = [tuple(int(i) for i in pair) for pair in graph.pairs]
-        work = engine.graph_workspace(model.state_size, n, len(pairs), self._largest_component(pairs))
+        largest = self._largest_component(pairs)
+        enumerated = largest if self.maximiser == "exact" else min(largest, self.enumeration_limit)
+        work = engine.graph_workspace(model.state_size, n, len(pairs), enumerated, int(max(self.n_actions)))
         try:
             run_episodes(model.data, graph.data, starts, n_episodes, max_steps, env_rng, rng, flat, flat_weights,
                          offsets, widths, group_agents, group_sizes, pair_groups, self.n_actions, mode, self.temperature,
-                         self.epsilon, self._first_ties, learn, self.alpha, self.gamma,
+                         self.epsilon, self._first_ties, self.enumeration_limit, self.maximiser == "max_plus",
+                         self.max_plus_iterations, learn, self.alpha, self.gamma,
                          kernels.SHARE_SCHEMES[self.shares], work, stats["steps"], stats["returns"],
                          stats["terminated"])
         except NumbaError as error:  # raised while compiling, before anything ran

@@ -44,7 +44,7 @@ import numpy as np
 from numba.core import event
 from numba.core.registry import CPUDispatcher
 
-from sparse_learners import kernels
+from sparse_learners import graphs, kernels
 
 _TEMPLATE = pathlib.Path(__file__).with_name("episode_loop.py")
 _GRAPH_TEMPLATE = pathlib.Path(__file__).with_name("graph_loop.py")  # coordination-graph learners
@@ -129,7 +129,7 @@ def loop_module_source(functions, template=None, constants=None):
     ``text`` is the template (``None``: :mod:`sparse_learners.episode_loop`; or
     :mod:`sparse_learners.graph_loop`) with the model's imports and the integer ``constants``
     (``{name: value}``) in place of its marked line; ``name`` ends in a hash of ``text``, of the sources the
-    loop compiles in (:func:`_compiled_in_files`, the kernels included) and of numba's and
+    loop compiles in (:func:`_compiled_in_files`, the kernels and graphs modules included) and of numba's and
     numpy's versions.
     """
     header = []
@@ -147,7 +147,8 @@ def loop_module_source(functions, template=None, constants=None):
             f" imported below.\n{_template_with(header, template, [*functions, *constants])}")
     digest = hashlib.sha256(text.encode())
     try:
-        contents = [pathlib.Path(f).read_bytes() for f in _compiled_in_files(functions.values()) | {kernels.__file__}]
+        contents = [pathlib.Path(f).read_bytes()
+                    for f in _compiled_in_files(functions.values()) | {kernels.__file__, graphs.__file__}]
     except OSError:
         return None
     for content in sorted(hashlib.sha256(c).hexdigest() for c in contents):  # path- and order-independent
@@ -317,23 +318,31 @@ def workspace(state_size, n_actions, n_joint_actions):
             np.empty(kernels.scratch_size(n_joint_actions, n_actions)))
 
 
-def graph_workspace(state_size, n_agents, n_pairs, largest_component):
+def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actions):
     """The buffers :mod:`sparse_learners.graph_loop`'s ``run_episodes`` works in:
     ``state``, ``actions``, ``rewards``, ``uniforms``, ``best`` (the greedy next joint action),
     ``pair_ids``, two situations of ``rule_groups``, ``rule_rows`` (up to ``n_pairs + n_agents``
     rules each), ``roots`` (each agent's component), ``members``, ``covered``, ``values``
-    (the values of the rules at the actions taken), ``targets``, ``agent_values``, the
-    component's ``joint`` values and ``weights`` (``(1, largest_component)``), ``scratch``,
-    and for enumerating a component each agent's ``position`` in it and prefix ``digits``,
-    its rules' ``bases``, ``lowers``, ``level_starts``, an unused slot, ``row_bases``, an
-    unused slot, and the ``levels`` of partial combinations (float64, ``largest_component``)."""
+    (the values of the rules at the actions taken), ``targets``, ``agent_values``, an
+    enumerated component's ``joint`` values and ``weights`` (``(1, largest_enumerated)``),
+    ``scratch``, for enumerating a component each agent's ``position`` in it and prefix
+    ``digits``, its rules' ``bases``, ``lowers``, ``level_starts``, an unused slot,
+    ``row_bases``, an unused slot and the ``levels`` of partial combinations (float64,
+    ``largest_enumerated``); last, a tuple for max-plus: :func:`sparse_learners.graphs.max_plus_workspace`'s
+    arrays, then the component's ``action_counts``, ``factor_sizes``, ``factor_positions``,
+    uniforms ``by_position`` and ``chosen`` actions."""
     n_rules = n_pairs + n_agents
     integers = [np.empty(n, np.int64) for n in (state_size, n_agents)]
     floats = [np.empty(n) for n in (n_agents, n_agents)]
     integers_2 = [np.empty(n, np.int64) for n in (n_agents, n_pairs, n_rules, n_rules, n_rules, n_rules, n_agents,
                                                    n_agents, n_agents)]
     floats_2 = [np.empty(n) for n in (n_rules, n_rules, n_agents)]
-    component = [np.empty((1, largest_component)), np.empty((1, largest_component)), np.empty(largest_component)]
+    component = [np.empty((1, largest_enumerated)), np.empty((1, largest_enumerated)),
+                 np.empty(max(largest_enumerated, max_actions))]
     enumeration = [np.empty(n, np.int64) for n in (n_agents, n_agents, n_rules, n_rules, n_agents + 1, n_rules,
                                                     n_rules, n_rules)]
-    return tuple(integers + floats + integers_2 + floats_2 + component + enumeration + [np.empty(largest_component)])
+    max_plus = graphs.max_plus_workspace(max(n_agents, 2), n_rules, 2, max_actions) + (
+        np.empty(n_agents, np.int64), np.empty(n_rules, np.int64), np.zeros((n_rules, 2), np.int64),
+        np.empty(n_agents), np.empty(n_agents, np.int64))
+    return tuple(integers + floats + integers_2 + floats_2 + component + enumeration
+                 + [np.empty(largest_enumerated), max_plus])

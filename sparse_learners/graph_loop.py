@@ -24,7 +24,7 @@ import math
 
 from numba import njit
 
-from sparse_learners import kernels
+from sparse_learners import graphs, kernels
 
 reset = step = index = active_pairs = context_index = RUN_ACTIONS = CACHE = None  # sparse_learners.engine replaces this line
 
@@ -212,12 +212,15 @@ def enumerate_joint(source, multiply, first_maximum, n, n_actions, work, out):
 
 @njit(inline="always", _nrt=False, cache=CACHE)
 def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
-           n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, work, actions_out):
-    """Each component's joint action into ``actions_out`` (``CoordinationGraphLearners._select``),
-    decided with its lowest agent's uniform; greedy with first ties, the next state's
-    ``a*`` (``_greedy_next``: no uniform is used). Boltzmann weighs a joint action by the
-    product of its rules' weights (``graphs.boltzmann``); only should they overflow or all
-    underflow are the joint values enumerated too, for ``kernels.choose``'s fallback."""
+           n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, enumeration_limit, max_plus_all,
+           iterations, work, actions_out):
+    """Each component's joint action into ``actions_out`` (``CoordinationGraphLearners._select``);
+    greedy with first ties, the next state's ``a*`` (``_greedy_next``: no uniform is used).
+    A component of up to ``enumeration_limit`` joint actions is enumerated and decided with
+    its lowest agent's uniform: Boltzmann weighs a joint action by the product of its rules'
+    weights (``graphs.boltzmann``; only should they overflow or all underflow are the joint
+    values enumerated too, for ``kernels.choose``'s fallback). A larger one runs max-plus
+    (:func:`decide_max_plus`), as does every greedy decision with ``max_plus_all``."""
     roots, members = work[10], work[11]
     joint, weights, scratch = work[16], work[17], work[18]
     find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots)
@@ -226,6 +229,10 @@ def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths,
             continue
         n, size = gather(root, n_rules, rule_groups, rule_rows, roots, offsets, widths, group_agents, group_sizes,
                          n_actions, n_agents, work)
+        if size > enumeration_limit or (max_plus_all and mode != kernels.BOLTZMANN):
+            decide_max_plus(n, size, flat, n_actions, uniforms, mode, temperature, epsilon, first_ties, iterations,
+                            work, actions_out)
+            continue
         if mode == kernels.GREEDY and first_ties:
             a = enumerate_joint(flat, False, True, n, n_actions, work, joint)[1]
         else:
@@ -242,17 +249,61 @@ def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths,
             a //= n_actions[members[m]]
 
 
+@njit(inline="always", _nrt=False, cache=CACHE)
+def decide_max_plus(n, size, flat, n_actions, uniforms, mode, temperature, epsilon, first_ties, iterations, work,
+                    actions_out):
+    """The joint action of the component :func:`gather` described, by max-plus
+    (``CoordinationGraphLearners._select`` beyond the enumeration limit): greedy,
+    ``graphs.max_plus`` (each agent's ties with its own uniform); Boltzmann,
+    ``graphs.boltzmann_max_plus``; epsilon-greedy, a uniform joint action with the lowest
+    agent's uniform ``u < epsilon``, else greedy with that uniform rescaled."""
+    members = work[11]
+    bases, lowers, level_starts = work[21], work[22], work[23]
+    messages, beliefs, towards, scratch, holders, acts, action_counts, factor_sizes, factor_positions, \
+        by_position, chosen = work[28]
+    for m in range(n):
+        action_counts[m] = n_actions[members[m]]
+        by_position[m] = uniforms[members[m]]
+    for level in range(n):
+        for f in range(level_starts[level], level_starts[level + 1]):
+            if lowers[f] >= 0:
+                factor_sizes[f] = 2
+                factor_positions[f, 0] = lowers[f]
+                factor_positions[f, 1] = level
+            else:
+                factor_sizes[f] = 1
+                factor_positions[f, 0] = level
+    u = by_position[0]
+    if mode == kernels.EPSILON_GREEDY and u < epsilon:
+        a = int(u / epsilon * size)
+        for m in range(n - 1, -1, -1):
+            chosen[m] = a % action_counts[m]
+            a //= action_counts[m]
+    else:
+        if mode == kernels.EPSILON_GREEDY:
+            by_position[0] = (u - epsilon) / (1.0 - epsilon)
+        boltzmann = mode == kernels.BOLTZMANN
+        graphs.max_plus_kernel(n, action_counts, level_starts[n], factor_sizes, factor_positions, bases, flat,
+                               by_position, first_ties or boltzmann, iterations, messages, beliefs, towards, scratch,
+                               holders, acts, chosen)
+        if boltzmann:
+            graphs.sample_beliefs(n, action_counts, beliefs, towards, by_position, temperature, scratch, chosen)
+    for m in range(n):
+        actions_out[members[m]] = chosen[m]
+
+
 @njit(nogil=True, _nrt=False, cache=CACHE)
 def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, flat_weights, offsets, widths,
-         group_agents,
-         group_sizes, pair_groups, n_actions, mode, temperature, epsilon, first_ties, learn, alpha, gamma,
-         share_scheme, work, out_steps, out_returns, out_terminated):
+         group_agents, group_sizes, pair_groups, n_actions, mode, temperature, epsilon, first_ties, enumeration_limit,
+         max_plus_all, iterations, learn, alpha, gamma, share_scheme, work, out_steps, out_returns, out_terminated):
     """Run ``n_episodes`` episodes; learn from them if ``learn``. As
     :func:`sparse_learners.episode_loop.loop`, for the rule tables in ``flat`` and their
     weights twins in ``flat_weights`` (``exp(rho / T)``, kept up to date) (group ``g``'s
     table at ``offsets[g]``, ``widths[g]`` joint actions a row; its agents
     ``group_agents[g, :group_sizes[g]]``; ``pair_groups[p]`` the group of the compiled graph's
-    pair ``p``). ``work`` is a :func:`sparse_learners.engine.graph_workspace`. Returns 0."""
+    pair ``p``). Components beyond ``enumeration_limit`` joint actions, or every one with
+    ``max_plus_all``, run max-plus for ``iterations`` rounds. ``work`` is a
+    :func:`sparse_learners.engine.graph_workspace`. Returns 0."""
     n_agents = len(n_actions)
     state, actions, rewards, uniforms, best = work[0], work[1], work[2], work[3], work[4]
     rule_groups, rule_rows, next_groups, next_rows = work[6], work[7], work[8], work[9]
@@ -268,7 +319,8 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
         while True:
             kernels.draw_uniforms(rng, uniforms)
             decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
-                   n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, work, actions)
+                   n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, enumeration_limit,
+                   max_plus_all, iterations, work, actions)
             terminated = step(state, actions, env_rng, data, rewards)
             steps += 1
             global_reward = 0.0
@@ -283,7 +335,7 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
                 if not terminated:  # a*: greedy, first ties (the uniforms are not used)
                     decide(n_next, next_groups, next_rows, flat, flat_weights, offsets, widths, group_agents,
                            group_sizes, n_actions, n_agents, uniforms, kernels.GREEDY, temperature, epsilon, True,
-                           work, best)
+                           enumeration_limit, max_plus_all, iterations, work, best)
                 update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat,
                        flat_weights, offsets,
                        widths, group_agents, group_sizes, n_actions, n_agents, actions, best, rewards, global_reward,

@@ -17,7 +17,7 @@ from sparse_helpers import ExactTableEnv, TableEnv
 
 from pursuit_env import GroupContexts, PredatorPreyEnv, close_to_coordinate, coordinating_pairs, rules
 from pursuit_env.model import active_pairs, context_index
-from sparse_learners import CoordinationGraphLearners, SparseTabularLearners, engine, kernels
+from sparse_learners import CoordinationGraphLearners, SparseTabularLearners, engine, graphs, kernels
 
 PARAMS = {
     "boltzmann": {},
@@ -333,6 +333,62 @@ def test_weights_twins_and_their_overflow_engine_equals_generic():
     assert any(np.isinf(w).any() for w in compiled._weights)  # the fallback was needed
 
 
+@pytest.mark.parametrize("params", list(PARAMS))
+@pytest.mark.parametrize("maximiser, limit", [("auto", 6), ("max_plus", graphs.ENUMERATION_LIMIT)])
+def test_ring_game_with_max_plus_engine_equals_generic(params, maximiser, limit):
+    """Max-plus in the engine: the ring's three-agent component (12 joint actions) beyond an
+    enumeration limit of 6, or every component with maximiser="max_plus" (Boltzmann beyond
+    the limit from max-plus beliefs, greedy and a* by max-plus, epsilon-greedy's uniform
+    joint action): the same tables, statistics and evaluations as the generic loop."""
+    results = []
+    for backend in ("python", "compiled"):
+        learner, env = ring_learner(params, maximiser=maximiser, enumeration_limit=limit, max_plus_iterations=4)
+        stats = learner.learn(env, 120, backend=backend)
+        evaluation = learner.evaluate(RingEnv(), episodes=6, seed=5, backend=backend)
+        results.append((table_bytes(learner), stats, evaluation))
+    (tables_p, *rest_p), (tables_c, *rest_c) = results
+    assert tables_p == tables_c
+    for a, b in zip(rest_p, rest_c):
+        assert_same_stats(a, b)
+    if maximiser == "auto":  # exploring from max-plus beliefs is not Eq. 7: the tables differ from enumeration's
+        enumerated, _ = ring_learner(params)
+        enumerated.learn(RingEnv(), 120, backend="compiled")
+        assert table_bytes(enumerated) != tables_c
+
+
+@pytest.mark.parametrize("params", ["boltzmann", "epsilon", "q_shares"])
+def test_pursuit_beyond_the_enumeration_limit_engine_equals_generic(params):
+    """Four predators with an enumeration limit of 25 joint actions: every component of three
+    or four predators runs max-plus, in both paths alike."""
+    def make():
+        env = PredatorPreyEnv(n_predators=4, max_cycles=120)
+        return CoordinationGraphLearners(env, coordination=coordinating_pairs, context=GroupContexts(4), seed=4,
+                                         enumeration_limit=25, **PARAMS[params]), env
+    (python, stats_p, eval_p), (compiled, stats_c, eval_c) = run_both(make, 5,
+                                                                      {"episodes": 3, "max_steps": 80, "seed": 1})
+    assert table_bytes(python) == table_bytes(compiled)
+    assert_same_stats(stats_p, stats_c)
+    assert_same_stats(eval_p, eval_c)
+
+
+def test_eight_predators_run_in_the_engine():
+    """n = 8 (components of up to 5^8 joint actions: max-plus beyond the default limit of
+    5^6): the engine's tables equal the generic loop's after a few short episodes, and a
+    longer compiled training learns to capture."""
+    def make():
+        env = PredatorPreyEnv(n_predators=8, max_cycles=40)
+        return CoordinationGraphLearners(env, coordination=coordinating_pairs, context=GroupContexts(8),
+                                         seed=2), env
+    (python, stats_p, _), (compiled, stats_c, _) = run_both(make, 3, {"episodes": 2, "max_steps": 30, "seed": 1})
+    assert table_bytes(python) == table_bytes(compiled)
+    assert_same_stats(stats_p, stats_c)
+    learner, env = make()
+    env = PredatorPreyEnv(n_predators=8, max_cycles=1000)
+    learner.learn(env, 300, backend="compiled")
+    greedy = learner.evaluate(env, episodes=50, max_steps=1000, seed=3, backend="compiled")
+    assert greedy["terminated"].mean() > 0.9
+
+
 def test_ring_share_schemes_differ():
     """The reward and Q share schemes change the tables here (so the tests above see them)."""
     tables = {}
@@ -377,9 +433,8 @@ def test_auto_selects_the_engine(monkeypatch):
 
 REFUSALS = {
     "no exact context": (dict(context=lambda state, group: int(state[0])), "exact context object"),
-    "max-plus": (dict(maximiser="max_plus"), "enumeration only"),
     "no compiled twin": (dict(coordination=lambda s: ring_coordination(s)), "no compiled twin"),
-    "too large": (dict(enumeration_limit=6), "more than enumeration_limit=6"),
+    "exact beyond the limit": (dict(maximiser="exact", enumeration_limit=6), "no variable elimination"),
 }
 
 
@@ -395,7 +450,7 @@ def test_what_the_engine_cannot_run_is_refused_and_auto_runs_the_generic_loop(ca
     with pytest.raises(ValueError, match=message):
         learner.evaluate(env, episodes=2, backend="compiled")
     assert table_bytes(learner) == before and learner.episodes_trained == 0
-    if case != "too large":  # Boltzmann itself refuses components beyond the limit
+    if case != "exact beyond the limit":  # exact Boltzmann itself refuses components beyond the limit
         reference = CoordinationGraphLearners(RingEnv(), **{**base, **kwargs})
         assert_same_stats(learner.learn(env, 5), reference.learn(RingEnv(), 5, backend="python"))
 

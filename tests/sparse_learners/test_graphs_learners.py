@@ -2,6 +2,7 @@
 update by hand with overlapping rules, contexts, bad input, persistence, and a game where
 only some pairs must coordinate (values linear in the number of pairs, MDP's exponential)."""
 
+import copy
 import itertools
 
 import numpy as np
@@ -10,7 +11,7 @@ from sparse_helpers import S, ExactTableEnv, TableEnv, joint_dict, obs, tiny_env
 
 from pursuit_env import PredatorPreyEnv, close_to_coordinate, coordinating_pairs
 from pursuit_env.coordination import group_context, n_group_states
-from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners
+from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners, graphs
 from sparse_learners.coordination_graph import CoordinationGraphLearners
 
 # -- a two-agent env that visits every kind of transition --
@@ -255,12 +256,28 @@ def test_bad_arguments():
         CoordinationGraphLearners(tiny_env(), coordination=lambda s: []).learn(tiny_env(), 1, backend="compiled")
 
 
-def test_boltzmann_beyond_the_enumeration_limit_is_refused():
+def test_boltzmann_beyond_the_enumeration_limit():
+    """Beyond the limit "auto" explores from max-plus beliefs (graphs.boltzmann_max_plus,
+    each agent with its own uniform) and acts greedily by max-plus; "exact" refuses to explore."""
     env = TableEnv(2, [3, 3, 3], lambda s, a: (0, (0.0, 0.0, 0.0), True))
-    cg = CoordinationGraphLearners(env, coordination=lambda s: [(0, 1), (1, 2)], enumeration_limit=20)
+    chain = lambda s: [(0, 1), (1, 2)]  # noqa: E731
+    cg = CoordinationGraphLearners(env, coordination=chain, enumeration_limit=20, seed=3)
+    cg.values(obs(cg, 0), S(0))  # the rows of state 0
+    for g, seed in ((0, 1), (1, 2)):
+        cg._tables[cg._group_index[(g, g + 1)]][0] = np.random.default_rng(seed).standard_normal(9)
+    rules, components = cg._situation_of(S(0))
+    factors = cg._factors(rules, components[0][1])
+    for _ in range(20):
+        uniforms = copy.deepcopy(cg._rng).random(3)
+        expected = graphs.boltzmann_max_plus(factors, (0, 1, 2), cg.n_actions, uniforms, cg.temperature)
+        assert cg.act(obs(cg, 0), S(0), explore=True) == {cg.agents[i]: a for i, a in expected.items()}
+    uniforms = copy.deepcopy(cg._rng).random(3)
+    expected, _ = graphs.max_plus(factors, (0, 1, 2), cg.n_actions, uniforms)
+    assert cg.act(obs(cg, 0), S(0)) == {cg.agents[i]: a for i, a in expected.items()}
+    exact = CoordinationGraphLearners(env, coordination=chain, enumeration_limit=20, maximiser="exact")
     with pytest.raises(ValueError, match="27 joint actions, more than enumeration_limit=20"):
-        cg.act(obs(cg, 0), S(0), explore=True)
-    assert set(cg.act(obs(cg, 0), S(0))) == set(cg.agents)  # greedy: variable elimination
+        exact.act(obs(exact, 0), S(0), explore=True)
+    assert set(exact.act(obs(exact, 0), S(0))) == set(exact.agents)  # greedy: variable elimination
 
 
 # -- persistence --
