@@ -5,7 +5,7 @@
                             (utile, the learned coordination, is opt-in: --methods ...,utile)
                             [--seed 0] [--out results] [--workers N] [--backend local|ray]
                             [--ray-address A] [--quiet]
-    pursuit-bench scaling [--n-predators 2,3,4,6] [--methods IL,CG,MDP,manual] [--episodes 20000]
+    pursuit-bench scaling [--n-predators 2,3,4,6,8] [--methods IL,CG,MDP,manual] [--episodes 20000]
                           [--runs 5] [--mdp-memory-gb 8] [the other options of reproduce] [--out results/scaling]
     pursuit-bench --version
     pursuit-bench sensitivity [same options] [--initial-q 0,-10,10] [--relocate-on-collision true,false]
@@ -197,7 +197,7 @@ _scaling_methods = _method_list(scaling_module.METHODS)
 
 def _scaling_parser(commands):
     help_text = ("the scaling study on the n-predator game: IL, CG, MDP (where it fits), manual against n; the defaults"
-                 " are a SHORTENED protocol (20,000 episodes, 5 runs, n <= 6) that fits 15 minutes on 2 cores; the"
+                 " are a SHORTENED protocol (20,000 episodes, 5 runs) that fits 15 minutes on 2 cores; the"
                  " paper's is --episodes 200000 --runs 10 (docs/scaling.md)")
     command = commands.add_parser("scaling", help=help_text, description=help_text)
     defaults = scaling_module.ScalingProtocol()
@@ -205,7 +205,7 @@ def _scaling_parser(commands):
     def option(flag, text, default, default_shown=None, **kwargs):
         command.add_argument(flag, default=default, help=f"{text} (default: {default_shown or shown(default)})", **kwargs)
 
-    option("--n-predators", "comma-separated numbers of predators (8 is opt-in: about 10x the cost of 6)",
+    option("--n-predators", "comma-separated numbers of predators",
            defaults.n_predators, type=_integers, metavar="N,...")
     option("--methods", f"comma-separated methods, among {','.join(scaling_module.METHODS)}", defaults.methods,
            type=_scaling_methods, metavar="M,...")

@@ -13,7 +13,7 @@ time from fixed random starts, every ``eval_every`` episodes). Methods:
 - ``CG``: the same learner with the paper's predicate on every pair
   (:func:`~pursuit_env.coordinating_pairs`) and pair contexts.
 - ``MDP``: :class:`~sparse_learners.MDPLearners` over the global state, where its table
-  fits in ``mdp_memory_gb`` and ``n <= MDP_MAX_N``; elsewhere a row gives the size it needs.
+  fits in ``mdp_memory_gb``; elsewhere a row gives the size it needs.
 - ``manual``: the n-predator manual policy (:func:`pursuit_env.policies.manual_policy`).
 """
 
@@ -32,10 +32,7 @@ from pursuit_env.policies import manual_policy
 from sparse_learners import CoordinationGraphLearners, MDPLearners
 
 METHODS = ("IL", "CG", "MDP", "manual")
-DEFAULT_N = (2, 3, 4, 6)  # n = 8 is opt-in: a CG run there costs ~10x n = 6 (docs/scaling.md)
-MDP_MAX_N = 2
-"""The MDP learner runs only at ``n <= 2`` in this study: at n = 3 its 0.94 GB table would fit,
-but that path is not tested here (docs/scaling.md)."""
+DEFAULT_N = (2, 3, 4, 6, 8)
 _METHOD_KEYS = {"IL": 1, "CG": 2, "MDP": 3, "manual": 4}
 _BYTES_PER_VALUE = 8  # float64 tables
 
@@ -104,7 +101,7 @@ class ScalingProtocol:
         return {**dataclasses.asdict(self), "methods": list(self.methods), "n_predators": list(self.n_predators)}
 
     def mdp_fits(self, n):
-        return n <= MDP_MAX_N and mdp_values(n) * _BYTES_PER_VALUE <= self.mdp_memory_gb * 1e9
+        return mdp_values(n) * _BYTES_PER_VALUE <= self.mdp_memory_gb * 1e9
 
     def cells(self):
         """``(method, n)`` for every method and n the study runs (MDP only where it fits)."""
@@ -235,10 +232,7 @@ def summarize(protocol, results, wall_time_s):
 
 
 def _mdp_refusal(protocol, n):
-    size = mdp_values(n) * _BYTES_PER_VALUE
-    if size > protocol.mdp_memory_gb * 1e9:
-        return f"not run: needs {size / 1e9:.3g} GB > {protocol.mdp_memory_gb:g} GB"
-    return f"not run: fits ({size / 1e9:.3g} GB) but this study runs MDP only at n <= {MDP_MAX_N}"
+    return f"not run: needs {mdp_values(n) * _BYTES_PER_VALUE / 1e9:.3g} GB > {protocol.mdp_memory_gb:g} GB"
 
 
 def scaling_csv(summary):

@@ -11,7 +11,7 @@ from bench_helpers import PNG_SIGNATURE, bench, one_error_line
 from pursuit_bench import scaling
 
 TINY = ("--n-predators", "2,3", "--episodes", "20", "--eval-every", "10", "--runs", "2", "--starts", "3",
-        "--repeats", "1", "--eval-cap", "60", "--max-cycles", "60")
+        "--repeats", "1", "--eval-cap", "60", "--max-cycles", "60", "--mdp-memory-gb", "0.5")
 FILES = ("scaling.csv", "scaling.json", "scaling.md", "scaling.png")
 
 
@@ -49,7 +49,7 @@ def test_tiny_study_writes_every_row_with_exact_value_counts(tiny_dir):
     assert rows["CG", 3]["n_values"] == 3 * 99 * 5 + 3 * 9702 * 25
     assert rows["MDP", 2]["n_values"] == 9702 * 25 and rows["MDP", 2]["runs"] == 2
     assert rows["MDP", 3]["runs"] == 0 and rows["MDP", 3]["n_values"] == 99 * 98 * 97 * 125
-    assert rows["MDP", 3]["status"].startswith("not run")
+    assert rows["MDP", 3]["status"] == "not run: needs 0.941 GB > 0.5 GB"  # 117,636,750 values x 8 bytes
     assert rows["manual", 2]["runs"] == 1 and rows["manual", 2]["n_values"] is None
     for key in (("IL", 2), ("CG", 3), ("manual", 3)):
         row = rows[key]
@@ -129,3 +129,11 @@ def test_summary_of_constructed_results():
     assert rows["manual", 4]["final_capture_time"] == 13.0 and rows["manual", 4]["n_values"] is None
     table = scaling.scaling_md(summary)
     assert "| CG | 2 | 12.00 |" in table and "| MDP | 4 |" in table
+
+
+def test_the_default_study_runs_mdp_wherever_its_table_fits():
+    """n in {2, 3, 4, 6, 8}; MDP at n = 2 and 3 (0.94 GB at 3 fits 8 GB), not from n = 4 (452 GB)."""
+    protocol = scaling.ScalingProtocol()
+    assert protocol.n_predators == (2, 3, 4, 6, 8)
+    assert [n for m, n in protocol.cells() if m == "MDP"] == [2, 3]
+    assert not scaling.ScalingProtocol(mdp_memory_gb=0.9).mdp_fits(3)
