@@ -222,6 +222,8 @@ def _scaling_parser(commands):
            type=float, metavar="GB")
     option("--max-cycles", "truncation of a training episode in steps", defaults.max_cycles, type=_positive,
            metavar="N")
+    option("--enumeration-limit", "CG: the most joint actions of a component decided exactly; larger ones by max-plus",
+           defaults.enumeration_limit, type=_positive, metavar="N")
     option("--seed", "root seed of the starts and of every run", defaults.seed, type=int, metavar="N")
     option("--out", "results directory; a rerun with the same arguments resumes it", Path("results/scaling"),
            type=Path, metavar="DIR")
@@ -235,7 +237,7 @@ def _scaling_protocol(args):
     protocol = scaling_module.ScalingProtocol(
         n_predators=args.n_predators, episodes=args.episodes, runs=args.runs, eval_every=args.eval_every,
         starts=args.starts, repeats=args.repeats, methods=args.methods, seed=args.seed, eval_cap=args.eval_cap,
-        mdp_memory_gb=args.mdp_memory_gb, max_cycles=args.max_cycles,
+        mdp_memory_gb=args.mdp_memory_gb, max_cycles=args.max_cycles, enumeration_limit=args.enumeration_limit,
     )
     try:
         protocol.validate()

@@ -29,7 +29,7 @@ import numpy as np
 from pursuit_bench.protocol import learning_curve
 from pursuit_env import GroupContexts, PredatorPreyEnv, coordinating_pairs, rules
 from pursuit_env.policies import manual_policy
-from sparse_learners import CoordinationGraphLearners, MDPLearners
+from sparse_learners import CoordinationGraphLearners, MDPLearners, graphs
 
 METHODS = ("IL", "CG", "MDP", "manual")
 DEFAULT_N = (2, 3, 4, 6, 8)
@@ -70,9 +70,13 @@ class ScalingProtocol:
     """Truncation of a training episode (the env's ``max_cycles``; its default is 100,000). An
     own-context IL learns to wait beside the prey (it cannot see whether a partner is there),
     so its episodes would otherwise run to 100,000 steps."""
+    enumeration_limit: int = graphs.ENUMERATION_LIMIT
+    """CG's ``enumeration_limit``: components with more joint actions are decided by max-plus
+    (the learner's default, ``5 ** 6``: exact up to six predators)."""
 
     def validate(self):
-        for name in ("episodes", "runs", "eval_every", "starts", "repeats", "eval_cap", "max_cycles"):
+        for name in ("episodes", "runs", "eval_every", "starts", "repeats", "eval_cap", "max_cycles",
+                     "enumeration_limit"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be a positive integer, got {value!r}")
@@ -130,14 +134,14 @@ def start_positions(seed, n, count, grid_size=10):
     return tuple(starts)
 
 
-def make_learner(method, env, seed):
+def make_learner(method, env, seed, enumeration_limit=graphs.ENUMERATION_LIMIT):
     """The method's learner with the paper's hyperparameters (the learners' defaults)."""
     n = env.n_predators
     if method == "MDP":
         return MDPLearners(env, seed=seed)
     distance = -1 if method == "IL" else 2  # no pair is ever within -1: the empty graph
     return CoordinationGraphLearners(env, coordination=functools.partial(coordinating_pairs, distance=distance),
-                                     context=GroupContexts(n), seed=seed)
+                                     context=GroupContexts(n), enumeration_limit=enumeration_limit, seed=seed)
 
 
 def values_held(method, learner):
@@ -177,7 +181,7 @@ def run(protocol, method, n, run_index):
         mean_steps, capped = evaluate_manual(env, starts, protocol.repeats, protocol.eval_cap, eval_seed)
         points, capture_time, capped, n_values = np.array([0]), np.array([mean_steps]), np.array([capped]), 0
     else:
-        learner = make_learner(method, env, learner_seed)
+        learner = make_learner(method, env, learner_seed, protocol.enumeration_limit)
         points = protocol.eval_episodes
         capture_time, capped = learning_curve(learner, env, starts, points, protocol, eval_seed)
         n_values = values_held(method, learner)

@@ -97,6 +97,7 @@ def test_changed_arguments_are_refused_and_nothing_is_written(tiny_dir, tmp_path
     (("--methods", "IL,sparse"), "--methods"),
     (("--episodes", "25", "--eval-every", "10"), "--eval-every"),
     (("--eval-cap", "100", "--max-cycles", "50"), "--eval-cap"),
+    (("--enumeration-limit", "0"), "--enumeration-limit"),
 ])
 def test_bad_arguments_are_one_line_errors(argv, named, tmp_path, capsys):
     assert bench("scaling", *argv, "--out", tmp_path / "out") == 2
@@ -137,3 +138,10 @@ def test_the_default_study_runs_mdp_wherever_its_table_fits():
     assert protocol.n_predators == (2, 3, 4, 6, 8)
     assert [n for m, n in protocol.cells() if m == "MDP"] == [2, 3]
     assert not scaling.ScalingProtocol(mdp_memory_gb=0.9).mdp_fits(3)
+
+
+def test_the_enumeration_limit_reaches_cg_and_il():
+    env = scaling.PredatorPreyEnv(n_predators=3)
+    for method in ("CG", "IL"):
+        assert scaling.make_learner(method, env, 0, 625).enumeration_limit == 625
+        assert scaling.make_learner(method, env, 0).enumeration_limit == 5**6

@@ -342,6 +342,12 @@ SENSITIVITY_DEFAULTS = {**REPRODUCE_DEFAULTS, "--out": "results/sensitivity", "-
                         "--relocate-on-collision": "true,false", "--greedy-ties": "random,first",
                         "--utile-significance": "not varied", "--utile-criterion": "not varied",
                         "--utile-min-gain": "not varied"}
+SCALING_DEFAULTS = {
+    "--n-predators": "2,3,4,6,8", "--methods": "IL,CG,MDP,manual", "--episodes": "20000", "--runs": "5",
+    "--eval-every": "500", "--starts": "100", "--repeats": "5", "--eval-cap": "1000", "--mdp-memory-gb": "8",
+    "--max-cycles": "1000", "--enumeration-limit": "15625", "--seed": "0", "--out": "results/scaling",
+    "--workers": "all cores", "--backend": "local", "--ray-address": "start a local Ray", "--quiet": "off",
+}
 
 
 def _help(capsys, monkeypatch, *argv):
@@ -353,7 +359,7 @@ def _help(capsys, monkeypatch, *argv):
 
 
 @pytest.mark.parametrize("command, defaults", [("reproduce", REPRODUCE_DEFAULTS),
-                                               ("sensitivity", SENSITIVITY_DEFAULTS)])
+                                               ("sensitivity", SENSITIVITY_DEFAULTS), ("scaling", SCALING_DEFAULTS)])
 def test_every_option_has_a_one_line_help_that_ends_in_its_default(capsys, monkeypatch, command, defaults):
     text = _help(capsys, monkeypatch, command, "--help")
     found = {}
