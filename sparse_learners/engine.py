@@ -330,7 +330,8 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     ``row_bases``, an unused slot and the ``levels`` of partial combinations (float64,
     ``largest_enumerated``); last, a tuple for max-plus: :func:`sparse_learners.graphs.max_plus_workspace`'s
     arrays, then the component's ``action_counts``, ``factor_sizes``, ``factor_positions``,
-    uniforms ``by_position`` and ``chosen`` actions."""
+    uniforms ``by_position`` and ``chosen`` actions; and the last-level rules' row ``bounds``
+    (float64 ``(n_rules, max_actions)``) of a first-maximum enumeration."""
     n_rules = n_pairs + n_agents
     integers = [np.empty(n, np.int64) for n in (state_size, n_agents)]
     floats = [np.empty(n) for n in (n_agents, n_agents)]
@@ -345,4 +346,4 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
         np.empty(n_agents, np.int64), np.empty(n_rules, np.int64), np.zeros((n_rules, 2), np.int64),
         np.empty(n_agents), np.empty(n_agents, np.int64))
     return tuple(integers + floats + integers_2 + floats_2 + component + enumeration
-                 + [np.empty(largest_enumerated), max_plus])
+                 + [np.empty(largest_enumerated), max_plus, np.empty((n_rules, max_actions))])

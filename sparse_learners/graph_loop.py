@@ -133,22 +133,30 @@ def gather(root, n_rules, rule_groups, rule_rows, roots, offsets, widths, group_
     return n, size
 
 
+VALUES, RUNNING_SUMS, FIRST_MAXIMUM = 0, 1, 2  # what enumerate_joint makes of the joint entries
+
+
 @njit(inline="always", _nrt=False, cache=CACHE)
-def enumerate_joint(source, multiply, first_maximum, n, n_actions, work, out):
+def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
     """Over the component :func:`gather` described, row-major over its agents (lowest
     slowest), each joint action's rules' entries of ``source`` combined in the canonical
     rule order starting from the first: summed (``source`` the tables:
     ``graphs.joint_values``) or, with ``multiply``, multiplied (the weights twins: a joint
-    action's Boltzmann weight). Writes them to ``out[0, :size]`` and returns
-    ``(their sum in index order, -1)``; with ``first_maximum`` writes nothing and returns
-    ``(0.0, index of the first maximal entry)`` (``kernels.choose``'s greedy first ties).
+    action's Boltzmann weight). ``emit``: :data:`VALUES` writes them to ``out[0, :size]``,
+    :data:`RUNNING_SUMS` their left-to-right running sums (``kernels.boltzmann_index``'s
+    input); both return ``(their sum in index order, -1)``. :data:`FIRST_MAXIMUM` (sums only)
+    writes nothing and returns ``(0.0, index of the first maximal entry)``
+    (``kernels.choose``'s greedy first ties).
 
     Built level by level: the combination over the agents at positions ``0 .. k`` extends
     that over ``0 .. k - 1`` by the rules whose highest agent is at ``k``, so a rule is
-    looked up once per prefix of the agents it spans rather than once per joint action."""
+    looked up once per prefix of the agents it spans rather than once per joint action.
+    For the first maximum, a prefix of the last level is skipped when an upper bound of its
+    entries (the same sums with each last-level rule's row maximum) is below the best entry
+    so far: rounding is monotone, so no skipped entry could have exceeded it."""
     members, digits = work[11], work[20]
     bases, lowers, level_starts = work[21], work[22], work[23]
-    levels, run = work[27], work[18]
+    levels, run, bounds = work[27], work[18], work[29]
     total_out = 0.0
     best, best_value = -1, 0.0
     started = False  # whether a rule has been combined yet (an earlier level holds values)
@@ -161,41 +169,70 @@ def enumerate_joint(source, multiply, first_maximum, n, n_actions, work, out):
         if first == end and not started:
             prefixes *= d
             continue
+        pruning = last and emit == FIRST_MAXIMUM
+        if pruning:  # bounds[r, j]: the maximum of rule r's entries along this agent, its lower agent at j
+            for r in range(first, end):
+                rows = 1
+                if lowers[r] >= 0:
+                    rows = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[lowers[r]]]
+                for j in range(rows):
+                    top = source[bases[r] + j * d]
+                    for a in range(1, d):
+                        if source[bases[r] + j * d + a] > top:
+                            top = source[bases[r] + j * d + a]
+                    bounds[r, j] = top
         for j in range(level):
             digits[j] = 0
         for p in range(prefixes):
-            # run[:d]: this prefix followed by each action of the level's agent
-            r = first
-            if started:
-                value = levels[previous + p]
-                for a in range(d):
-                    run[a] = value
-            else:
-                row = bases[r] + (digits[lowers[r]] * d if lowers[r] >= 0 else 0)
-                for a in range(d):
-                    run[a] = source[row + a]
-                r += 1
-            while r < end:
-                row = bases[r] + (digits[lowers[r]] * d if lowers[r] >= 0 else 0)
-                if multiply:
+            skip = False
+            if pruning and best >= 0:
+                r = first
+                if started:
+                    bound = levels[previous + p]
+                else:
+                    bound = bounds[r, digits[lowers[r]] if lowers[r] >= 0 else 0]
+                    r += 1
+                while r < end:
+                    bound = bound + bounds[r, digits[lowers[r]] if lowers[r] >= 0 else 0]
+                    r += 1
+                skip = bound < best_value
+            if not skip:
+                # run[:d]: this prefix followed by each action of the level's agent
+                r = first
+                if started:
+                    value = levels[previous + p]
                     for a in range(d):
-                        run[a] = run[a] * source[row + a]
+                        run[a] = value
+                else:
+                    row = bases[r] + (digits[lowers[r]] * d if lowers[r] >= 0 else 0)
+                    for a in range(d):
+                        run[a] = source[row + a]
+                    r += 1
+                while r < end:
+                    row = bases[r] + (digits[lowers[r]] * d if lowers[r] >= 0 else 0)
+                    if multiply:
+                        for a in range(d):
+                            run[a] = run[a] * source[row + a]
+                    else:
+                        for a in range(d):
+                            run[a] = run[a] + source[row + a]
+                    r += 1
+                start = p * d
+                if not last:
+                    for a in range(d):
+                        levels[current + start + a] = run[a]
+                elif emit == FIRST_MAXIMUM:
+                    for a in range(d):
+                        if best < 0 or run[a] > best_value:
+                            best, best_value = start + a, run[a]
+                elif emit == RUNNING_SUMS:
+                    for a in range(d):
+                        total_out += run[a]
+                        out[0, start + a] = total_out
                 else:
                     for a in range(d):
-                        run[a] = run[a] + source[row + a]
-                r += 1
-            start = p * d
-            if not last:
-                for a in range(d):
-                    levels[current + start + a] = run[a]
-            elif first_maximum:
-                for a in range(d):
-                    if best < 0 or run[a] > best_value:
-                        best, best_value = start + a, run[a]
-            else:
-                for a in range(d):
-                    out[0, start + a] = run[a]
-                    total_out += run[a]
+                        out[0, start + a] = run[a]
+                        total_out += run[a]
             m = level - 1
             while m >= 0:  # the next prefix: the later agents faster
                 digits[m] += 1
@@ -234,14 +271,16 @@ def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths,
                             work, actions_out)
             continue
         if mode == kernels.GREEDY and first_ties:
-            a = enumerate_joint(flat, False, True, n, n_actions, work, joint)[1]
+            a = enumerate_joint(flat, False, FIRST_MAXIMUM, n, n_actions, work, joint)[1]
+        elif mode == kernels.BOLTZMANN:
+            total = enumerate_joint(flat_weights, True, RUNNING_SUMS, n, n_actions, work, weights)[0]
+            if 0.0 < total < math.inf:
+                a = kernels.boltzmann_index(weights, 0, size, uniforms[root])
+            else:  # choose's fallback, from the joint values (the running sums are not finite or all 0 too)
+                enumerate_joint(flat, False, VALUES, n, n_actions, work, joint)
+                a = kernels.choose(joint, weights, 0, size, uniforms[root], mode, temperature, epsilon, scratch)
         else:
-            if mode == kernels.BOLTZMANN:
-                total = enumerate_joint(flat_weights, True, False, n, n_actions, work, weights)[0]
-                if not (0.0 < total < math.inf):
-                    enumerate_joint(flat, False, False, n, n_actions, work, joint)
-            else:
-                enumerate_joint(flat, False, False, n, n_actions, work, joint)
+            enumerate_joint(flat, False, VALUES, n, n_actions, work, joint)
             a = kernels.choose(joint, weights, 0, size, uniforms[root], mode, temperature, epsilon, scratch,
                                first_ties)
         for m in range(n - 1, -1, -1):

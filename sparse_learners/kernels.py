@@ -142,6 +142,25 @@ def draw_uniforms(rng, uniforms):
         uniforms[i] = rng.random()
 
 
+@njit(cache=True, inline="always", _nrt=False)
+def boltzmann_index(cumulative, r, n, u):
+    """:func:`choose`'s Boltzmann draw from running sums of weights: ``cumulative[r, a]`` the
+    left-to-right sum of the weights ``0 .. a`` (as :func:`choose` accumulates them), with a
+    positive finite total ``cumulative[r, n - 1]``. Returns the first ``a`` whose running sum
+    exceeds ``u`` times the total (``n - 1`` if none does), found by bisection: the sums of
+    non-negative weights never decrease. The same action as :func:`choose` from those weights
+    (tests/sparse_learners/test_selection.py), in ``log2(n)`` steps instead of two passes."""
+    threshold = u * cumulative[r, n - 1]
+    low, high = 0, n - 1
+    while low < high:  # the first a in [low, high] with cumulative > threshold, high if none
+        middle = (low + high) // 2
+        if cumulative[r, middle] > threshold:
+            high = middle
+        else:
+            low = middle + 1
+    return low
+
+
 @njit(cache=True, inline="always")
 def joint_index(actions, n_actions):
     """Row-major index of the joint action ``actions`` (``a_0`` slowest)."""

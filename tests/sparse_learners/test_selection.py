@@ -107,6 +107,26 @@ def test_boltzmann_inverts_the_cumulative_weights():
         assert choose(row, 4, u, kernels.BOLTZMANN, 0.4, 0.0) == a
 
 
+def test_boltzmann_index_from_running_sums_is_choose():
+    """kernels.boltzmann_index (the graph engine's draw, bisecting running sums of the weights)
+    returns choose's Boltzmann action for every u, on rows with zero weights, repeated
+    weights, one dominant weight, and u on the rounding boundary."""
+    rng = np.random.default_rng(5)
+    rows = [rng.exponential(size=n) for n in (1, 2, 5, 25, 125, 625)]
+    rows += [np.array([0.0, 0.0, 3.0, 0.0]), np.array([1.0, 1.0, 1.0, 1.0, 1.0]), np.array([1e-300, 1.0, 1e-300]),
+             np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 2.0])]
+    for row in rows:
+        w = row.reshape(1, -1)
+        cumulative = np.cumsum(row).reshape(1, -1)  # numpy's cumsum adds left to right, as choose does
+        scratch = np.empty(row.size)
+        us = np.concatenate([rng.random(300), [0.0, np.nextafter(1.0, 0.0)],
+                             np.cumsum(row)[:-1] / np.cumsum(row)[-1]])  # u * total on a running sum
+        for u in us:
+            u = float(min(u, np.nextafter(1.0, 0.0)))
+            assert kernels.boltzmann_index(cumulative, 0, row.size, u) == kernels.choose(
+                w, w, 0, row.size, u, kernels.BOLTZMANN, 0.4, 0.0, scratch)
+
+
 def test_greedy_picks_the_maximum():
     row = np.array([0.5, -1.0, 2.0, 1.999999, 0.0])
     for u in [0.0, 0.3, 0.7, 1 - 2**-53]:
