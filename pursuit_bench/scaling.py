@@ -308,7 +308,7 @@ def scaling_png(summary):
     right.set_xlabel("predators n")
     right.set_ylabel("final greedy capture time (steps)")
     p = summary["protocol"]
-    right.set_title(f"Capture time after {p['episodes']:,} episodes ({p['runs']} runs, 95% band)")
+    right.set_title(f"Capture time, {p['episodes']:,} episodes x {p['runs']} runs (95% band)", fontsize=10)
     for axes in (left, right):
         axes.set_xticks(p["n_predators"])
         axes.grid(alpha=0.3)

@@ -33,6 +33,7 @@ def _load(name):
         ("first_learn", ["--cold", "1", "--warm", "1"], {"medians", "runs"}),
         ("graph_speed", ["--n", "3", "--repeats", "1", "--warmup", "5", "--python-episodes", "1", "--engine-episodes",
                          "5"], {"predators"}),
+        ("max_plus_speed", ["--repeats", "1", "--calls", "10"], {"agents"}),
     ],
 )
 def test_speed_script_runs_and_writes_its_figures(name, argv, keys, tmp_path, monkeypatch, capsys):
