@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: reproduce test test-install test-range bench install clean
+.PHONY: reproduce test test-install test-slow test-range bench install clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,10 @@ test: install
 # outside it (about a minute): tests/packaging/test_fresh_install.py.
 test-install: install
 	$(BIN)/python -m pytest -q -m install tests/packaging
+
+# Tests too slow for `make test` (the engine compiled afresh with numba's bounds checks).
+test-slow: install
+	$(BIN)/python -m pytest -q -m slow
 
 # The conformance suite against the oldest and the newest supported PettingZoo and Gymnasium
 # (docs: README, Dependencies), each in its own venv, .venv-pz-oldest and .venv-pz-newest.

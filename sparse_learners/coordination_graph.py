@@ -434,6 +434,9 @@ class CoordinationGraphLearners(TabularLearners):
         if missing:
             return None, f"the compiled graph's pair {missing[0]} is not one of the context's groups"
         largest = self._largest_component(pairs)
+        if largest > 2**62:
+            return None, (f"a component may have {largest} joint actions, more than the engine's int64 indices"
+                          " can count")
         if self.maximiser == "exact" and largest > self.enumeration_limit:
             return None, (f"a component may have {largest} joint actions, more than enumeration_limit="
                           f"{self.enumeration_limit}, and the engine has no variable elimination (raise the limit,"
@@ -449,9 +452,9 @@ class CoordinationGraphLearners(TabularLearners):
         """The rule tables and their weights twins as views of two flat float64 arrays (copied
         there once): returns ``(flat, flat_weights, offsets, widths)``, group ``g``'s entry
         ``(r, c)`` at ``offsets[g] + r * widths[g] + c`` of either."""
-        flat = getattr(self, "_flat", None)
+        flat, flat_weights = getattr(self, "_flat", None), getattr(self, "_flat_weights", None)
         if flat is None or not all(t.base is flat for t in self._tables) or not all(
-                w.base is self._flat_weights for w in self._weights):
+                w.base is flat_weights for w in self._weights):
             flat = np.empty(sum(t.size for t in self._tables))
             flat_weights = np.empty_like(flat)
             start = 0
@@ -531,10 +534,16 @@ class CoordinationGraphLearners(TabularLearners):
 
     # -- persistence --
     def __getstate__(self):
-        return self.__dict__.copy()
+        # The flat arrays and the weights twins are derived: a copy or pickle carries the
+        # tables once, and the twins are rebuilt from them (the same bits: exp(rho / T)).
+        state = self.__dict__.copy()
+        for derived in ("_flat", "_flat_weights", "_weights"):
+            state.pop(derived, None)
+        return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
+        self._weights = [self._weights_of(table) for table in self._tables]
 
     def save(self, path):
         """Write the learner to a numpy ``.npz`` archive (tables, keys, streams; not the

@@ -326,11 +326,11 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     (the values of the rules at the actions taken), ``targets``, ``agent_values``, an
     enumerated component's ``joint`` values and ``weights`` (``(1, largest_enumerated)``),
     ``scratch``, for enumerating a component each agent's ``position`` in it and prefix
-    ``digits``, its rules' ``bases``, ``lowers``, ``level_starts``, an unused slot,
-    ``row_bases``, an unused slot and the ``levels`` of partial combinations (float64,
-    ``largest_enumerated``); last, a tuple for max-plus: :func:`sparse_learners.graphs.max_plus_workspace`'s
+    ``digits``, its rules' ``bases``, ``lowers``, ``level_starts``, the ``levels`` of partial
+    combinations (float64, two halves of ``largest_enumerated``: no level before the last
+    holds more), a tuple for max-plus (:func:`sparse_learners.graphs.max_plus_workspace`'s
     arrays, then the component's ``action_counts``, ``factor_sizes``, ``factor_positions``,
-    uniforms ``by_position`` and ``chosen`` actions; and the last-level rules' row ``bounds``
+    uniforms ``by_position`` and ``chosen`` actions), and the last-level rules' row ``bounds``
     (float64 ``(n_rules, max_actions)``) of a first-maximum enumeration."""
     n_rules = n_pairs + n_agents
     integers = [np.empty(n, np.int64) for n in (state_size, n_agents)]
@@ -340,10 +340,9 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     floats_2 = [np.empty(n) for n in (n_rules, n_rules, n_agents)]
     component = [np.empty((1, largest_enumerated)), np.empty((1, largest_enumerated)),
                  np.empty(max(largest_enumerated, max_actions))]
-    enumeration = [np.empty(n, np.int64) for n in (n_agents, n_agents, n_rules, n_rules, n_agents + 1, n_rules,
-                                                    n_rules, n_rules)]
+    enumeration = [np.empty(n, np.int64) for n in (n_agents, n_agents, n_rules, n_rules, n_agents + 1)]
     max_plus = graphs.max_plus_workspace(max(n_agents, 2), n_rules, 2, max_actions) + (
         np.empty(n_agents, np.int64), np.empty(n_rules, np.int64), np.zeros((n_rules, 2), np.int64),
         np.empty(n_agents), np.empty(n_agents, np.int64))
     return tuple(integers + floats + integers_2 + floats_2 + component + enumeration
-                 + [np.empty(largest_enumerated), max_plus, np.empty((n_rules, max_actions))])
+                 + [np.empty(2 * largest_enumerated), max_plus, np.empty((n_rules, max_actions))])

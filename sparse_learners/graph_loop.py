@@ -12,9 +12,13 @@ tables come out bit for bit equal (tests/sparse_learners/test_graph_engine.py pr
 - a situation is the active rules, ``rule_groups[k]`` (the learner's group index: agent
   ``i``'s single rule is group ``i``) and ``rule_rows[k]`` (its context), the coordinating
   pairs in ``active_pairs``' order, then the single agents in no pair;
-- a component is identified by its lowest agent (``roots[i]``); its joint values are
-  enumerated row-major over its agents, each entry the left-to-right sum of its rules'
-  values in rule order, and every decision is the kernels' ``choose`` on that row.
+- a component is identified by its lowest agent (``roots[i]``); up to ``enumeration_limit``
+  joint actions its joint values are enumerated row-major over its agents, each entry the
+  left-to-right sum (Boltzmann: product of the weights twins) of its rules' values in the
+  canonical order (highest agent, then lowest), and a decision is the kernels' rule on that
+  row (``choose``; Boltzmann by ``boltzmann_index`` on the running sums, the greedy ``a*``
+  by the first maximum, with pruning); beyond the limit the component runs
+  ``graphs.max_plus_kernel`` (:func:`decide_max_plus`).
 
 Every rule's table lives in one flat float64 array, its weights twin (``exp(rho / T)``) in
 another: group ``g``'s row ``r`` and joint action column ``c`` at ``offsets[g] + r * widths[g] + c``.
@@ -156,11 +160,12 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
     so far: rounding is monotone, so no skipped entry could have exceeded it."""
     members, digits = work[11], work[20]
     bases, lowers, level_starts = work[21], work[22], work[23]
-    levels, run, bounds = work[27], work[18], work[29]
+    levels, run, bounds = work[24], work[18], work[26]
     total_out = 0.0
     best, best_value = -1, 0.0
     started = False  # whether a rule has been combined yet (an earlier level holds values)
-    previous, current = 0, 0  # where the previous and this level's values start in ``levels``
+    # The previous level's values and this level's take turns between the two halves of ``levels``.
+    previous, current = 0, levels.shape[0] // 2
     prefixes = 1  # joint actions of the agents before this level
     for level in range(n):
         d = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[level]]  # a constant: the runs unroll
@@ -241,8 +246,7 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
                 digits[m] = 0
                 m -= 1
         started = True
-        previous = current
-        current += prefixes * d
+        previous, current = current, previous
         prefixes *= d
     return total_out, best
 
@@ -299,7 +303,7 @@ def decide_max_plus(n, size, flat, n_actions, uniforms, mode, temperature, epsil
     members = work[11]
     bases, lowers, level_starts = work[21], work[22], work[23]
     messages, beliefs, towards, scratch, holders, acts, action_counts, factor_sizes, factor_positions, \
-        by_position, chosen = work[28]
+        by_position, chosen = work[25]
     for m in range(n):
         action_counts[m] = n_actions[members[m]]
         by_position[m] = uniforms[members[m]]

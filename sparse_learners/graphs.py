@@ -37,7 +37,7 @@ from sparse_learners import kernels
 
 ENUMERATION_LIMIT = 15_625
 """Joint actions of the largest component decided by enumeration (5 ** 6: six agents of
-five actions); larger components use variable elimination or max-plus."""
+five actions); larger components use max-plus (variable elimination with ``maximiser="exact"``)."""
 
 MAX_PLUS_ITERATIONS = 10
 """Max-plus's default number of message rounds: information travels one agent per round,

@@ -745,7 +745,12 @@ def step_env(env, agents, actions, reward_array):
     for i, agent in enumerate(agents):
         reward_array[i] = rewards[agent]
     info = infos[agents[0]]
-    global_reward = info["global_reward"] if "global_reward" in info else float(reward_array.sum())
+    if "global_reward" in info:
+        global_reward = info["global_reward"]
+    else:  # left to right, as the compiled loops add them (numpy sums 8 or more values pairwise)
+        global_reward = 0.0
+        for reward in reward_array:
+            global_reward += float(reward)
     terminated = any(terminations.values())
     ended = terminated or any(truncations.values())
     return observations, global_reward, terminated, ended

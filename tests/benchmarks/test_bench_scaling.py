@@ -145,3 +145,13 @@ def test_the_enumeration_limit_reaches_cg_and_il():
     for method in ("CG", "IL"):
         assert scaling.make_learner(method, env, 0, 625).enumeration_limit == 625
         assert scaling.make_learner(method, env, 0).enumeration_limit == 5**6
+
+
+def test_a_run_builds_cg_with_the_protocols_enumeration_limit(monkeypatch):
+    built = []
+    real = scaling.make_learner
+    monkeypatch.setattr(scaling, "make_learner", lambda *a: built.append(a[3]) or real(*a))
+    protocol = scaling.ScalingProtocol(n_predators=(3,), methods=("CG",), episodes=2, eval_every=2, runs=1, starts=1,
+                                       repeats=1, eval_cap=5, max_cycles=5, enumeration_limit=25)
+    scaling.run(protocol, "CG", 3, 0)
+    assert built == [25]

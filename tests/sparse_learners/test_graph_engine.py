@@ -371,15 +371,22 @@ def test_pursuit_beyond_the_enumeration_limit_engine_equals_generic(params):
     assert_same_stats(eval_p, eval_c)
 
 
-def test_eight_predators_run_in_the_engine():
+def test_eight_predators_run_in_the_engine(monkeypatch):
     """n = 8 (components of up to 5^8 joint actions: max-plus beyond the default limit of
-    5^6): the engine's tables equal the generic loop's after a few short episodes, and a
-    longer compiled training learns to capture."""
+    5^6): the engine's tables equal the generic loop's after a few short episodes (in which
+    max-plus decided, counted in the generic loop), and a longer compiled training learns to
+    capture."""
+    calls = []
+    for name in ("max_plus", "boltzmann_max_plus"):
+        real = getattr(graphs, name)
+        monkeypatch.setattr(graphs, name, lambda *a, real=real, name=name, **k: calls.append(name) or real(*a, **k))
+
     def make():
         env = PredatorPreyEnv(n_predators=8, max_cycles=40)
         return CoordinationGraphLearners(env, coordination=coordinating_pairs, context=GroupContexts(8),
                                          seed=2), env
     (python, stats_p, _), (compiled, stats_c, _) = run_both(make, 3, {"episodes": 2, "max_steps": 30, "seed": 1})
+    assert "max_plus" in calls and "boltzmann_max_plus" in calls
     assert table_bytes(python) == table_bytes(compiled)
     assert_same_stats(stats_p, stats_c)
     learner, env = make()

@@ -336,7 +336,9 @@ def test_kernel_without_reference_counting_is_max_plus_bit_for_bit():
     """Random pair graphs (cycles included) with every agent's own table, random and tied
     (integer) tables, both tie rules, 1-12 rounds: the kernel compiled into a no-NRT
     function, in oversized work arrays full of garbage, returns max_plus's actions and the
-    same value bits."""
+    same value bits. (max_plus wraps the same kernel, so this tests the compilation without
+    reference counting, the work arrays and the packing, not max-plus itself; the tests
+    above check max-plus against exact maxima.)"""
     rng = np.random.default_rng(9)
     for trial in range(200):
         n = int(rng.integers(1, 8))
