@@ -164,14 +164,17 @@ def test_engine_equals_generic_on_ragged_components(shape, params):
 
 
 @pytest.mark.slow
-def test_one_action_chain_stays_inside_its_buffers():
-    """The engine with numba's bounds checks on (a fresh process, everything compiled anew:
-    about 80 s, so `make test-slow`): an index past a work array's end raises there instead of
-    writing beyond it, as it did before the levels' buffer was split in two halves."""
+def test_one_action_chain_stays_inside_its_buffers(tmp_path):
+    """The engine with numba's bounds checks on (a fresh process with empty caches, so that
+    everything is compiled anew with the checks: about 80 s, so `make test-slow`): an index
+    past a work array's end raises there instead of writing beyond it, as it did before the
+    levels' buffer was split in two halves."""
     code = ("import sys; sys.path[:0] = sys.argv[1:]; "
             "from test_graph_engine_shapes import run_both; run_both('one-action chain', episodes=40)")
+    environment = {**os.environ, "NUMBA_BOUNDSCHECK": "1", "NUMBA_CACHE_DIR": str(tmp_path / "numba"),
+                   "SPARSE_LEARNERS_CACHE_DIR": str(tmp_path / "loops")}
     done = subprocess.run([sys.executable, "-c", code, os.path.dirname(__file__)], capture_output=True, text=True,
-                          timeout=900, env={**os.environ, "NUMBA_BOUNDSCHECK": "1"})
+                          timeout=900, env=environment)
     assert done.returncode == 0, done.stderr[-2000:]
 
 
