@@ -66,9 +66,7 @@ def loop(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, j
                            uniforms, mode, temperature, epsilon, actions, scratch, first_ties)
             terminated = step(state, actions, env_rng, data, rewards)
             steps += 1
-            global_reward = 0.0
-            for i in range(n_agents):
-                global_reward += rewards[i]
+            global_reward = kernels.reward_sum(rewards)
             episode_return += global_reward
             s_next, next_coordinated, next_row = s, False, 0
             if not terminated:

@@ -366,9 +366,7 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
                    max_plus_all, iterations, work, actions)
             terminated = step(state, actions, env_rng, data, rewards)
             steps += 1
-            global_reward = 0.0
-            for i in range(n_agents):
-                global_reward += rewards[i]
+            global_reward = kernels.reward_sum(rewards)
             episode_return += global_reward
             n_next = 0
             if not terminated:  # a terminal configuration is not looked up (it need not be a state)

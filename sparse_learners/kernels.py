@@ -143,6 +143,16 @@ def draw_uniforms(rng, uniforms):
 
 
 @njit(cache=True, inline="always", _nrt=False)
+def reward_sum(rewards):
+    """The global reward of a step: the agents' rewards added left to right, from 0.0 (numpy's
+    ``sum`` adds 8 or more values pairwise, which rounds differently)."""
+    total = 0.0
+    for i in range(rewards.shape[0]):
+        total += rewards[i]
+    return total
+
+
+@njit(cache=True, inline="always", _nrt=False)
 def boltzmann_index(cumulative, r, n, u):
     """:func:`choose`'s Boltzmann draw from running sums of weights: ``cumulative[r, a]`` the
     left-to-right sum of the weights ``0 .. a`` (as :func:`choose` accumulates them), with a

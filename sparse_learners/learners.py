@@ -506,7 +506,7 @@ class TabularLearners:
         action_array = self._action_array(actions)
         reward_array = np.array([float(rewards[agent]) for agent in self._checked(rewards, "rewards")])
         if global_reward is None:
-            global_reward = float(reward_array.sum())
+            global_reward = float(kernels.reward_sum(reward_array))
         return action_array, reward_array, float(global_reward)
 
     def _check_live_agents(self, env, steps):
@@ -745,12 +745,7 @@ def step_env(env, agents, actions, reward_array):
     for i, agent in enumerate(agents):
         reward_array[i] = rewards[agent]
     info = infos[agents[0]]
-    if "global_reward" in info:
-        global_reward = info["global_reward"]
-    else:  # left to right, as the compiled loops add them (numpy sums 8 or more values pairwise)
-        global_reward = 0.0
-        for reward in reward_array:
-            global_reward += float(reward)
+    global_reward = info["global_reward"] if "global_reward" in info else float(kernels.reward_sum(reward_array))
     terminated = any(terminations.values())
     ended = terminated or any(truncations.values())
     return observations, global_reward, terminated, ended
