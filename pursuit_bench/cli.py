@@ -101,20 +101,18 @@ def shown(value):
     return str(value)
 
 
-def _ties(text):
-    rules = tuple(v.strip() for v in text.split(","))
-    if not all(rule in protocol_module.GREEDY_TIES for rule in rules):
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated {' or '.join(protocol_module.GREEDY_TIES)}, got {text!r}")
-    return rules
+def _choice_list(choices):
+    """An argparse type: a comma-separated list of some of ``choices``, as a tuple."""
+    def parse(text):
+        values = tuple(v.strip() for v in text.split(","))
+        if not all(value in choices for value in values):
+            raise argparse.ArgumentTypeError(f"expected comma-separated {' or '.join(choices)}, got {text!r}")
+        return values
+    return parse
 
 
-def _criteria(text):
-    criteria = tuple(v.strip() for v in text.split(","))
-    if not all(c in protocol_module.UTILE_CRITERIA for c in criteria):
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated {' or '.join(protocol_module.UTILE_CRITERIA)}, got {text!r}")
-    return criteria
+_ties = _choice_list(protocol_module.GREEDY_TIES)
+_criteria = _choice_list(protocol_module.UTILE_CRITERIA)
 
 
 # The open choices `sensitivity` varies: protocol field -> its option.
