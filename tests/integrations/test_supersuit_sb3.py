@@ -16,6 +16,12 @@ N_COPIES = 4  # copies of the game; each predator is one vector-env slot, so 8 s
 TIMESTEPS = 2048
 
 
+@pytest.fixture(autouse=True)
+def sb3_log_dir(tmp_path, monkeypatch):
+    """SB3's logger makes a folder per learn() (in /tmp unless $SB3_LOGDIR says where): pytest's temporary one."""
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path))
+
+
 def vec_env(env):
     """The documented path: one slot per agent, copies concatenated, SB3's VecMonitor for episode returns."""
     env = ss.pettingzoo_env_to_vec_env_v1(env)
