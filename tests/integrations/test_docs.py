@@ -61,8 +61,9 @@ def test_program_runs(code, tmp_path):
         pytest.skip(f"{', '.join(missing)} not installed (make test-integrations installs it)")
     script = tmp_path / "program.py"
     script.write_text(code)
-    # One torch thread, as the page advises for small machines (conftest does it in-process).
-    environment = {**os.environ, "OMP_NUM_THREADS": "1"}
+    # One torch thread, as the page advises for small machines (conftest does it in-process);
+    # SB3's per-learn() log folder in the test's directory, not in /tmp.
+    environment = {**os.environ, "OMP_NUM_THREADS": "1", "SB3_LOGDIR": str(tmp_path)}
     done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=environment, capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, f"the program failed:\n{done.stderr[-3000:]}"
