@@ -80,8 +80,14 @@ def _active_pairs(state, data, out):
 
 
 @njit
+def _context(s, first, size):
+    """A group's context in state ``s``: 5 per pair, 3 per single agent (``first`` its lowest agent)."""
+    return (s + first) % (5 if size == 2 else 3)
+
+
+@njit
 def _context_index(state, data, group, size):
-    return (state[0] + group[0]) % (5 if size == 2 else 3)
+    return _context(state[0], group[0], size)
 
 
 class Contexts:
@@ -92,7 +98,7 @@ class Contexts:
         return 5 if len(group) == 2 else 3
 
     def index(self, state, group):
-        return (int(state[0]) + group[0]) % (5 if len(group) == 2 else 3)
+        return int(_context(int(state[0]), int(group[0]), len(group)))
 
 
 class ShapeEnv(ExactTableEnv):
