@@ -482,6 +482,7 @@ class CoordinationGraphLearners(TabularLearners):
         for g, group in enumerate(self._groups):
             group_agents[g, : len(group)] = group
         group_sizes = np.array([len(g) for g in self._groups], dtype=np.int64)
+        overlaps = np.array([[len(set(g) & set(h)) for h in self._groups] for g in self._groups], dtype=np.int64)
         pair_groups = np.array([self._group_index[tuple(int(i) for i in p)] for p in graph.pairs], dtype=np.int64)
         uniform = len(set(int(a) for a in self.n_actions)) == 1
         run_episodes = engine.graph_episode_runner(model.reset, model.step, model.index, graph.active_pairs,
@@ -492,9 +493,9 @@ class CoordinationGraphLearners(TabularLearners):
         work = engine.graph_workspace(model.state_size, n, len(pairs), enumerated, int(max(self.n_actions)))
         try:
             run_episodes(model.data, graph.data, starts, n_episodes, max_steps, env_rng, rng, flat, flat_weights,
-                         offsets, widths, group_agents, group_sizes, pair_groups, self.n_actions, mode, self.temperature,
-                         self.epsilon, self._first_ties, self.enumeration_limit, self.maximiser == "max_plus",
-                         self.max_plus_iterations, learn, self.alpha, self.gamma,
+                         offsets, widths, group_agents, group_sizes, overlaps, pair_groups, self.n_actions, mode,
+                         self.temperature, self.epsilon, self._first_ties, self.enumeration_limit,
+                         self.maximiser == "max_plus", self.max_plus_iterations, learn, self.alpha, self.gamma,
                          kernels.SHARE_SCHEMES[self.shares], work, stats["steps"], stats["returns"],
                          stats["terminated"])
         except NumbaError as error:  # raised while compiling, before anything ran

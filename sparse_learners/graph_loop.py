@@ -337,14 +337,16 @@ def decide_max_plus(n, size, flat, n_actions, uniforms, mode, temperature, epsil
 
 @njit(nogil=True, _nrt=False, cache=CACHE)
 def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, flat_weights, offsets, widths,
-         group_agents, group_sizes, pair_groups, n_actions, mode, temperature, epsilon, first_ties, enumeration_limit,
-         max_plus_all, iterations, learn, alpha, gamma, share_scheme, work, out_steps, out_returns, out_terminated):
+         group_agents, group_sizes, overlaps, pair_groups, n_actions, mode, temperature, epsilon, first_ties,
+         enumeration_limit, max_plus_all, iterations, learn, alpha, gamma, share_scheme, work, out_steps, out_returns,
+         out_terminated):
     """Run ``n_episodes`` episodes; learn from them if ``learn``. As
     :func:`sparse_learners.episode_loop.loop`, for the rule tables in ``flat`` and their
     weights twins in ``flat_weights`` (``exp(rho / T)``, kept up to date) (group ``g``'s
     table at ``offsets[g]``, ``widths[g]`` joint actions a row; its agents
-    ``group_agents[g, :group_sizes[g]]``; ``pair_groups[p]`` the group of the compiled graph's
-    pair ``p``). Components beyond ``enumeration_limit`` joint actions, or every one with
+    ``group_agents[g, :group_sizes[g]]``; ``overlaps[g, h]`` the number of agents groups ``g``
+    and ``h`` share, ``|G_g & G_h|``; ``pair_groups[p]`` the group of the compiled graph's pair
+    ``p``). Components beyond ``enumeration_limit`` joint actions, or every one with
     ``max_plus_all``, run max-plus for ``iterations`` rounds. ``work`` is a
     :func:`sparse_learners.engine.graph_workspace`. Returns 0."""
     n_agents = len(n_actions)
@@ -378,9 +380,9 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
                            group_sizes, n_actions, n_agents, uniforms, kernels.GREEDY, temperature, epsilon, True,
                            enumeration_limit, max_plus_all, iterations, work, best)
                 update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat,
-                       flat_weights, offsets,
-                       widths, group_agents, group_sizes, n_actions, n_agents, actions, best, rewards, global_reward,
-                       alpha, gamma, share_scheme, temperature, values, targets, agent_values)
+                       flat_weights, offsets, widths, group_agents, group_sizes, overlaps, n_actions, n_agents, actions,
+                       best, rewards, global_reward, alpha, gamma, share_scheme, temperature, values, targets,
+                       agent_values)
             if terminated or steps >= max_steps:
                 break
             n_rules = n_next
@@ -391,17 +393,6 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
         out_returns[episode] = episode_return
         out_terminated[episode] = terminated
     return 0
-
-
-@njit(inline="always", _nrt=False, cache=CACHE)
-def shared_count(g, h, group_agents, group_sizes):
-    """``|G_g & G_h|``."""
-    count = 0
-    for m in range(group_sizes[h]):
-        for q in range(group_sizes[g]):
-            if group_agents[h, m] == group_agents[g, q]:
-                count += 1
-    return count
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
@@ -442,8 +433,8 @@ def share(share_scheme, g, h, shared, group_agents, group_sizes, rewards, agent_
 
 @njit(inline="always", _nrt=False, cache=CACHE)
 def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat, flat_weights, offsets,
-           widths, group_agents, group_sizes, n_actions, n_agents, actions, best, rewards, global_reward, alpha, gamma,
-           share_scheme, temperature, values, targets, agent_values):
+           widths, group_agents, group_sizes, overlaps, n_actions, n_agents, actions, best, rewards, global_reward, alpha,
+           gamma, share_scheme, temperature, values, targets, agent_values):
     """Every active rule's update (``CoordinationGraphLearners._learn``, formulas in
     docs/learners.md), ``best`` the greedy joint action of the next state (unused if
     ``terminated``). Every target is computed before any value changes."""
@@ -471,7 +462,7 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
             has_inside, has_outside = False, False
             for q in range(n_next):
                 h = next_groups[q]
-                shared = shared_count(g, h, group_agents, group_sizes)
+                shared = overlaps[g, h]
                 if shared == 0:
                     continue
                 value = flat[offsets[h] + next_rows[q] * widths[h] + column(h, best, group_agents, group_sizes,
@@ -492,7 +483,7 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
         has_others = False
         for p in range(n_rules):
             h = rule_groups[p]
-            shared = shared_count(g, h, group_agents, group_sizes)
+            shared = overlaps[g, h]
             if p != k and shared:
                 term = shared / group_sizes[h] * values[p]
                 others = term if not has_others else others + term
