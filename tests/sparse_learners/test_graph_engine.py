@@ -164,25 +164,27 @@ def test_more_predators_engine_equals_generic(n, params):
     assert len(changed_pairs) >= 2
 
 
-
 @pytest.mark.parametrize("values", ["ties", "distinct"])
 def test_greedy_next_action_on_set_values_engine_equals_generic(values):
     """The engine's a* (the first maximal joint action, found by pruned enumeration) from
     tables set to multiples of 1/4 (sums exact: many exact ties between joint actions) or to
     distinct values, at n = 4 (components of up to four predators): the engine and the
     generic loop pick the same a* at every step, so they give the same tables and statistics."""
-    results = []
-    for backend in ("python", "compiled"):
+    def make():
         learner, env = pursuit_learner(4, "boltzmann", max_cycles=100)
         rng = np.random.default_rng(7)
         for table, weights in zip(learner._tables, learner._weights):
             table[...] = rng.integers(-4, 5, table.shape) / 4 if values == "ties" else rng.normal(size=table.shape)
             kernels.refresh_weights(table, weights, learner.temperature)
-        results.append((learner, learner.learn(env, 6, backend=backend)))
-    (python, stats_p), (compiled, stats_c) = results
+        return learner, env
+
+    (python, stats_p, eval_p), (compiled, stats_c, eval_c) = run_both(make, 6, {"episodes": 3, "max_steps": 100,
+                                                                               "seed": 1})
     assert table_bytes(python) == table_bytes(compiled)
     assert_same_stats(stats_p, stats_c)
+    assert_same_stats(eval_p, eval_c)
     assert stats_c["steps"].sum() > 100
+
 
 # -- a game of the tests' own: three agents, overlapping pairs, shared context rows --
 
