@@ -20,8 +20,10 @@ install: $(VENV)/.installed
 reproduce: install
 	$(BIN)/pursuit-bench reproduce
 
+# On every core (up to 4; pytest-xdist): on 2 cores 12 min with numba's caches cold (a fresh
+# machine: it compiles the engine's loops), 4 min warm; 18-20 and 9 min on one.
 test: install
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --numprocesses auto --maxprocesses 4
 
 # The built wheel, plain-installed into a fresh venv outside the repository, used from
 # outside it (about a minute): tests/packaging/test_fresh_install.py.

@@ -2,8 +2,9 @@
 
 The reproduction runs in a child process: Ray's global state (its local cluster, logging
 handlers, atexit hooks) stays out of the test process, and a hung start is killed after
-``RAY_TIMEOUT_S`` instead of hanging the suite. Starting Ray and compiling the engine in its
-workers takes some 30 s here.
+``RAY_TIMEOUT_S`` instead of hanging the suite. Starting Ray and loading the engine in its
+workers takes some 30 s here; with a cold engine cache (a fresh machine) the workers compile
+it first, which took over 240 s once, so the limit is generous.
 """
 
 import importlib.util
@@ -18,7 +19,7 @@ import pytest
 from bench_helpers import SMALL, bench
 from test_bench_scaling import TINY, _rows_without_times
 
-RAY_TIMEOUT_S = 240
+RAY_TIMEOUT_S = 900
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="Ray is not installed")
 

@@ -210,7 +210,8 @@ def test_two_threads_building_at_once_get_one_runner(tmp_path, monkeypatch):
         thread.join()
     assert len(runners) == 2 and runners[0] is runners[1]
     assert runners[0].py_func.__module__ == name
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["__pycache__", f"{name}.py"]
+    # one module written, no stray copy; numba's cache beside it unless NUMBA_CACHE_DIR puts it elsewhere
+    assert {p.name for p in tmp_path.iterdir()} - {"__pycache__"} == {f"{name}.py"}
     assert (tmp_path / f"{name}.py").read_text() == text
 
 
