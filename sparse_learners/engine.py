@@ -13,7 +13,7 @@ The loops (:mod:`sparse_learners.episode_loop`) call the same kernels
 the same order, so from the same seeds both produce the same tables, bit for bit.
 
 The loop is specialised on one model's functions, which numba compiles inline into it
-(5-20 s). To pay that once rather than in every process, the engine writes the loop as a
+(5-20 s; the coordination-graph loop 2-4 min). To pay that once rather than in every process, the engine writes the loop as a
 module of its own per model into :func:`cache_dir`, importing the model's functions by
 their qualified names, and numba caches that module on disk (``cache=True``); a new
 process loads it in milliseconds. The module's name carries a hash of every source the
@@ -48,6 +48,8 @@ from sparse_learners import graphs, kernels
 
 _TEMPLATE = pathlib.Path(__file__).with_name("episode_loop.py")
 _GRAPH_TEMPLATE = pathlib.Path(__file__).with_name("graph_loop.py")  # coordination-graph learners
+# What a compile of each template's loop takes on 2 shared cores (docs/performance.md), for the note on stderr.
+_COMPILE_TIMES = {_TEMPLATE.stem: "5-20 s", _GRAPH_TEMPLATE.stem: "2-4 min"}
 _MARKER = "reset = step = index = CACHE = None"  # the template's line that the model's imports replace
 _LIBRARIES = {"numba", "numpy", "llvmlite"}  # compiled by numba's own implementations, not from their source
 _build_lock = threading.Lock()
@@ -290,7 +292,10 @@ def _announce_compiles(module, where):
     """Say on stderr, once, when numba starts compiling ``module``'s loop (a disk-cache
     hit compiles nothing and says nothing)."""
     model = getattr(module.step, "py_func", module.step).__module__
-    message = (f"sparse_learners: compiling the engine's loop for the compiled model of {model} (5-20 s; {where})")
+    # A generated module's name starts with its template's stem; one compiled in the process is the template.
+    stem = module.__name__.rpartition(".")[2]
+    took = next(took for template, took in _COMPILE_TIMES.items() if stem.startswith(template))
+    message = f"sparse_learners: compiling the engine's loop for the compiled model of {model} ({took}; {where})"
     event.register("numba:compile", _CompileNote({module.run_episodes, module.loop}, message))
 
 
