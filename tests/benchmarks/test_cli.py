@@ -295,18 +295,21 @@ def test_ray_backend_without_ray(tmp_path, capsys, monkeypatch):
     assert not out.exists()
 
 
-def _closed_port():
+@pytest.fixture
+def closed_port():
+    """A local port that refuses connections: bound but not listening, and held for the test,
+    so that no other process (a Ray cluster another test worker starts) can take it."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+        yield s.getsockname()[1]
 
 
-def test_ray_backend_with_an_unreachable_address(tmp_path, capsys):
+def test_ray_backend_with_an_unreachable_address(tmp_path, capsys, closed_port):
     ray = pytest.importorskip("ray")
     if ray.is_initialized():
         pytest.skip("Ray is already initialized in this process")
     out = tmp_path / "out"
-    address = f"127.0.0.1:{_closed_port()}"
+    address = f"127.0.0.1:{closed_port}"
     assert bench("reproduce", *SMALL, "--backend", "ray", "--ray-address", address, "--out", out) == 2
     line = one_error_line(capsys.readouterr().err)
     assert f"--ray-address {address}: cannot connect to Ray" in line
