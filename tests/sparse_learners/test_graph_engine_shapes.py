@@ -172,7 +172,7 @@ def test_engine_equals_generic_on_ragged_components(shape, params):
 @pytest.mark.slow
 def test_one_action_chain_stays_inside_its_buffers(tmp_path):
     """The engine with numba's bounds checks on (a fresh process with empty caches, so that
-    everything is compiled anew with the checks: about 80 s, so `make test-slow`): an index
+    everything is compiled anew with the checks: 80-225 s, so `make test-slow`): an index
     past a work array's end raises there instead of writing beyond it, as it did before the
     levels' buffer was split in two halves."""
     code = ("import sys; sys.path[:0] = sys.argv[1:]; "
