@@ -20,8 +20,7 @@ install: $(VENV)/.installed
 reproduce: install
 	$(BIN)/pursuit-bench reproduce
 
-# One worker per core, up to 4 (pytest-xdist): on 2 cores 12 min with numba's caches cold (a
-# fresh machine: it compiles the engine's loops), 4 min warm; in one process 19.5 and 9 min.
+# One worker per core, up to 4 (pytest-xdist); its times: docs/performance.md, "The test suite".
 test: install
 	$(BIN)/python -m pytest -q --numprocesses auto --maxprocesses 4
 

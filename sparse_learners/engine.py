@@ -13,10 +13,10 @@ The loops (:mod:`sparse_learners.episode_loop`) call the same kernels
 the same order, so from the same seeds both produce the same tables, bit for bit.
 
 The loop is specialised on one model's functions, which numba compiles inline into it
-(5-20 s; the coordination-graph loop 2-4 min). To pay that once rather than in every process, the engine writes the loop as a
-module of its own per model into :func:`cache_dir`, importing the model's functions by
-their qualified names, and numba caches that module on disk (``cache=True``); a new
-process loads it in milliseconds. The module's name carries a hash of every source the
+(5-20 s; the coordination-graph loop 2-4 min). To pay that once rather than in every
+process, the engine writes the loop as a module of its own per model into
+:func:`cache_dir`, importing the model's functions by their qualified names, and numba
+caches that module on disk (``cache=True``); a new process loads it in milliseconds. The module's name carries a hash of every source the
 loop compiles in (the loop's template, the kernels, the modules of the model's functions
 and of the functions they reach), so an edit of any of them gives a new module, compiled
 afresh. Models whose functions cannot be imported by name (closures, functions defined in
@@ -49,7 +49,7 @@ from sparse_learners import graphs, kernels
 _TEMPLATE = pathlib.Path(__file__).with_name("episode_loop.py")
 _GRAPH_TEMPLATE = pathlib.Path(__file__).with_name("graph_loop.py")  # coordination-graph learners
 # What a compile of each template's loop takes on 2 shared cores (docs/performance.md), for the note on stderr.
-_COMPILE_TIMES = {_TEMPLATE.stem: "5-20 s", _GRAPH_TEMPLATE.stem: "2-4 min"}
+_COMPILE_TIMES = {_TEMPLATE: "5-20 s", _GRAPH_TEMPLATE: "2-4 min"}
 _MARKER = "reset = step = index = CACHE = None"  # the template's line that the model's imports replace
 _LIBRARIES = {"numba", "numpy", "llvmlite"}  # compiled by numba's own implementations, not from their source
 _build_lock = threading.Lock()
@@ -102,6 +102,7 @@ def _graph_episode_runner(reset, step, index, active_pairs, context_index, run_a
 def _runner(functions, template, constants=None):
     """The template's (``None``: :data:`_TEMPLATE`) ``run_episodes`` on ``functions`` and the
     integer ``constants`` (``{name: value}``) it takes."""
+    template = template or _TEMPLATE
     constants = constants or {}
     generated = loop_module_source(functions, template, constants)
     edited = edited_since_start(functions)
@@ -115,7 +116,7 @@ def _runner(functions, template, constants=None):
                                      template, constants)
     else:
         try:
-            module = _import_generated(*generated, cache_dir())
+            module = _import_generated(*generated, cache_dir(), template)
         except OSError as error:  # an unwritable cache directory: compile in the process instead
             module = _compile_in_process(functions, f"not cached: cannot write {cache_dir()} ({error.strerror})",
                                          template, constants)
@@ -244,9 +245,9 @@ def _is_library(function):
     return top in _LIBRARIES or top in sys.stdlib_module_names
 
 
-def _import_generated(name, text, directory):
-    """Write the module ``name`` with ``text`` into ``directory`` unless it is there
-    already, and import it."""
+def _import_generated(name, text, directory, template):
+    """Write the module ``name`` with ``text`` (generated from ``template``) into
+    ``directory`` unless it is there already, and import it."""
     path = directory / f"{name}.py"
     if not (path.exists() and path.read_text() == text):
         directory.mkdir(parents=True, exist_ok=True)
@@ -257,7 +258,7 @@ def _import_generated(name, text, directory):
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module  # numba's cached code refers to its module by name
         spec.loader.exec_module(module)
-        _announce_compiles(module, f"cached in {directory}")
+        _announce_compiles(module, template, f"cached in {directory}")
     return module
 
 
@@ -284,18 +285,16 @@ def _compile_in_process(functions, why, template=None, constants=None):
     names = [*functions, *constants]
     text = _template_with([f"# {', '.join(names)}: set by sparse_learners.engine; CACHE = False"], template, names)
     exec(compile(text, str(template), "exec"), module.__dict__)  # the template's line numbers in tracebacks
-    _announce_compiles(module, why)
+    _announce_compiles(module, template, why)
     return module
 
 
-def _announce_compiles(module, where):
-    """Say on stderr, once, when numba starts compiling ``module``'s loop (a disk-cache
-    hit compiles nothing and says nothing)."""
+def _announce_compiles(module, template, where):
+    """Say on stderr, once, when numba starts compiling ``module``'s loop, made from
+    ``template`` (a disk-cache hit compiles nothing and says nothing)."""
     model = getattr(module.step, "py_func", module.step).__module__
-    # A generated module's name starts with its template's stem; one compiled in the process is the template.
-    stem = module.__name__.rpartition(".")[2]
-    took = next(took for template, took in _COMPILE_TIMES.items() if stem.startswith(template))
-    message = f"sparse_learners: compiling the engine's loop for the compiled model of {model} ({took}; {where})"
+    message = (f"sparse_learners: compiling the engine's loop for the compiled model of {model}"
+               f" ({_COMPILE_TIMES[template]}; {where})")
     event.register("numba:compile", _CompileNote({module.run_episodes, module.loop}, message))
 
 
