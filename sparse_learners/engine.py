@@ -13,7 +13,7 @@ The loops (:mod:`sparse_learners.episode_loop`) call the same kernels
 the same order, so from the same seeds both produce the same tables, bit for bit.
 
 The loop is specialised on one model's functions, which numba compiles inline into it
-(5-20 s; the coordination-graph loop 2-4 min). To pay that once rather than in every
+(5-20 s; the coordination-graph loop 1-2 min). To pay that once rather than in every
 process, the engine writes the loop as a module of its own per model into
 :func:`cache_dir`, importing the model's functions by their qualified names, and numba
 caches that module on disk (``cache=True``); a new process loads it in milliseconds. The module's name carries a hash of every source the
@@ -49,7 +49,7 @@ from sparse_learners import graphs, kernels
 _TEMPLATE = pathlib.Path(__file__).with_name("episode_loop.py")
 _GRAPH_TEMPLATE = pathlib.Path(__file__).with_name("graph_loop.py")  # coordination-graph learners
 # What a compile of each template's loop takes on 2 shared cores (docs/performance.md), for the note on stderr.
-_COMPILE_TIMES = {_TEMPLATE: "5-20 s", _GRAPH_TEMPLATE: "2-4 min"}
+_COMPILE_TIMES = {_TEMPLATE: "5-20 s", _GRAPH_TEMPLATE: "1-2 min"}
 _MARKER = "reset = step = index = CACHE = None"  # the template's line that the model's imports replace
 _LIBRARIES = {"numba", "numpy", "llvmlite"}  # compiled by numba's own implementations, not from their source
 _build_lock = threading.Lock()

@@ -255,8 +255,7 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
 def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
            n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, enumeration_limit, max_plus_all,
            iterations, work, actions_out):
-    """Each component's joint action into ``actions_out`` (``CoordinationGraphLearners._select``);
-    greedy with first ties, the next state's ``a*`` (``_greedy_next``: no uniform is used).
+    """Each component's joint action into ``actions_out`` (``CoordinationGraphLearners._select``).
     A component of up to ``enumeration_limit`` joint actions is enumerated and decided with
     its lowest agent's uniform: Boltzmann weighs a joint action by the product of its rules'
     weights (``graphs.boltzmann``; only should they overflow or all underflow are the joint
@@ -276,23 +275,52 @@ def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths,
             continue
         if mode == kernels.GREEDY and first_ties:
             a = enumerate_joint(flat, False, FIRST_MAXIMUM, n, n_actions, work, joint)[1]
-        elif mode == kernels.BOLTZMANN:
-            total = enumerate_joint(flat_weights, True, RUNNING_SUMS, n, n_actions, work, weights)[0]
-            if 0.0 < total < math.inf:
-                a = kernels.boltzmann_index(weights, 0, size, uniforms[root])
-            else:  # choose's fallback, from the joint values (the running sums are not finite or all 0 too)
-                enumerate_joint(flat, False, VALUES, n, n_actions, work, joint)
-                a = kernels.choose(joint, weights, 0, size, uniforms[root], mode, temperature, epsilon, scratch)
         else:
-            enumerate_joint(flat, False, VALUES, n, n_actions, work, joint)
-            a = kernels.choose(joint, weights, 0, size, uniforms[root], mode, temperature, epsilon, scratch,
-                               first_ties)
-        for m in range(n - 1, -1, -1):
-            actions_out[members[m]] = a % n_actions[members[m]]
-            a //= n_actions[members[m]]
+            total = 0.0
+            if mode == kernels.BOLTZMANN:
+                total = enumerate_joint(flat_weights, True, RUNNING_SUMS, n, n_actions, work, weights)[0]
+            if mode == kernels.BOLTZMANN and 0.0 < total < math.inf:
+                a = kernels.boltzmann_index(weights, 0, size, uniforms[root])
+            else:  # choose on the joint values (Boltzmann: its fallback, the running sums not finite or all 0)
+                enumerate_joint(flat, False, VALUES, n, n_actions, work, joint)
+                a = kernels.choose(joint, weights, 0, size, uniforms[root], mode, temperature, epsilon, scratch,
+                                   first_ties)
+        split_joint_action(a, n, members, n_actions, actions_out)
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
+def greedy_next(n_rules, rule_groups, rule_rows, flat, offsets, widths, group_agents, group_sizes, n_actions,
+                n_agents, uniforms, temperature, epsilon, enumeration_limit, max_plus_all, iterations, work,
+                actions_out):
+    """The next state's ``a*`` into ``actions_out`` (``CoordinationGraphLearners._greedy_next``):
+    :func:`decide`'s greedy decision with first ties (no uniform is used). A copy of
+    ``decide``'s loop over the components for this one mode, because numba copies and types
+    every branch of an inlined function wherever it is inlined: with ``decide`` inlined here
+    too, the loop took about three times as long to compile (docs/performance.md)."""
+    roots, members, joint = work[10], work[11], work[16]
+    find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots)
+    for root in range(n_agents):
+        if roots[root] != root:
+            continue
+        n, size = gather(root, n_rules, rule_groups, rule_rows, roots, offsets, widths, group_agents, group_sizes,
+                         n_actions, n_agents, work)
+        if size > enumeration_limit or max_plus_all:
+            decide_max_plus(n, size, flat, n_actions, uniforms, kernels.GREEDY, temperature, epsilon, True,
+                            iterations, work, actions_out)
+            continue
+        a = enumerate_joint(flat, False, FIRST_MAXIMUM, n, n_actions, work, joint)[1]
+        split_joint_action(a, n, members, n_actions, actions_out)
+
+
+@njit(inline="always", _nrt=False, cache=CACHE)
+def split_joint_action(a, n, members, n_actions, actions_out):
+    """The component's row-major joint action ``a`` into its agents' ``actions_out``."""
+    for m in range(n - 1, -1, -1):
+        actions_out[members[m]] = a % n_actions[members[m]]
+        a //= n_actions[members[m]]
+
+
+@njit(_nrt=False, cache=CACHE)  # a call, not inlined: rarely taken, and inlined it lengthens the loop's compile
 def decide_max_plus(n, size, flat, n_actions, uniforms, mode, temperature, epsilon, first_ties, iterations, work,
                     actions_out):
     """The joint action of the component :func:`gather` described, by max-plus
@@ -376,9 +404,9 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
                                    next_groups, next_rows)
             if learn:
                 if not terminated:  # a*: greedy, first ties (the uniforms are not used)
-                    decide(n_next, next_groups, next_rows, flat, flat_weights, offsets, widths, group_agents,
-                           group_sizes, n_actions, n_agents, uniforms, kernels.GREEDY, temperature, epsilon, True,
-                           enumeration_limit, max_plus_all, iterations, work, best)
+                    greedy_next(n_next, next_groups, next_rows, flat, offsets, widths, group_agents, group_sizes,
+                                n_actions, n_agents, uniforms, temperature, epsilon, enumeration_limit,
+                                max_plus_all, iterations, work, best)
                 update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat,
                        flat_weights, offsets, widths, group_agents, group_sizes, overlaps, n_actions, n_agents, actions,
                        best, rewards, global_reward, alpha, gamma, share_scheme, temperature, values, targets,

@@ -46,3 +46,22 @@ def test_speed_script_runs_and_writes_its_figures(name, argv, keys, tmp_path, mo
     assert record["machine"]["cpus"] >= 1 and record["machine"]["python"]
     assert keys <= set(record)
     assert capsys.readouterr().out  # it printed its table
+
+
+def test_step_instructions_child_prints_the_steps_it_learned(capsys):
+    """The counted child (run under valgrind by the script, which the suite does not need): its
+    steps are those of the same learner's learn, from the same seed."""
+    from pursuit_env import GroupContexts, coordinating_pairs, predator_prey_v0
+    from sparse_learners import CoordinationGraphLearners
+
+    _load("step_instructions").main(["--child", "2", "3", "4"])
+    env = predator_prey_v0.parallel_env(n_predators=2)
+    learner = CoordinationGraphLearners(env, coordination=coordinating_pairs, context=GroupContexts(2), seed=0)
+    learner.learn(env, 3, backend="compiled")
+    assert capsys.readouterr().out.split() == [str(learner.learn(env, 4, backend="compiled")["steps"].sum())]
+
+
+def test_step_instructions_refuses_a_first_count_not_below_the_second(capsys):
+    with pytest.raises(SystemExit):
+        _load("step_instructions").main(["--episodes", "5", "5"])
+    assert "E1 must be below E2, got 5 and 5" in capsys.readouterr().err
