@@ -8,7 +8,7 @@ mispredicted branches or dependency chains.
 
 For each ``n`` a child process (this file with ``--child``) builds the learner of
 ``graph_speed.py`` (the scaling study's configuration, seed 0), trains it with the engine
-for ``--warmup`` episodes, then learns ``E`` more; it runs under cachegrind once for each of
+for ``--warmup`` episodes, then learns ``E`` more; it runs under callgrind once for each of
 the two ``--episodes`` ``E``, counting only the instructions run inside compiled code called
 from Python (numba's ``call_cfunc``; the interpreter's own instructions vary by tens of
 millions from run to run, with the hash seed). The difference of the two counts over the
@@ -36,8 +36,8 @@ import tempfile
 
 from pursuit_bench.machine import machine, write_figures
 
-PRESENTED_CPU = "import llvmlite.binding as b; b.initialize_native_target(); " \
-                "print(b.get_host_cpu_name(), b.get_host_cpu_features().flatten())"
+PRESENTED_CPU = ("import llvmlite.binding as b; b.initialize_native_target(); "
+                 "print(b.get_host_cpu_name(), b.get_host_cpu_features().flatten())")
 
 
 def child(n, warmup, episodes):

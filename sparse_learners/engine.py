@@ -16,10 +16,10 @@ The loop is specialised on one model's functions, which numba compiles inline in
 (5-20 s; the coordination-graph loop 1-2 min). To pay that once rather than in every
 process, the engine writes the loop as a module of its own per model into
 :func:`cache_dir`, importing the model's functions by their qualified names, and numba
-caches that module on disk (``cache=True``); a new process loads it in milliseconds. The module's name carries a hash of every source the
-loop compiles in (the loop's template, the kernels, the modules of the model's functions
-and of the functions they reach), so an edit of any of them gives a new module, compiled
-afresh. Models whose functions cannot be imported by name (closures, functions defined in
+caches that module on disk (``cache=True``); a new process loads it in milliseconds. The
+module's name carries a hash of every source the loop compiles in (the loop's template,
+the kernels, the modules of the model's functions and of the functions they reach), so an
+edit of any of them gives a new module, compiled afresh. Models whose functions cannot be imported by name (closures, functions defined in
 a function, ``__main__`` without a file) get the same loop compiled in the process,
 uncached. Either way a compile announces itself with one line on stderr.
 
