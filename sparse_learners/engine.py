@@ -21,7 +21,8 @@ module's name carries a hash of every source the loop compiles in (the loop's te
 the kernels, the modules of the model's functions and of the functions they reach), so an
 edit of any of them gives a new module, compiled afresh. Models whose functions cannot be
 imported by name (closures, functions defined in a function, ``__main__`` without a file)
-get the same loop compiled in the process, uncached. Either way a compile announces itself with one line on stderr.
+get the same loop compiled in the process, uncached. Either way a compile announces itself
+with one line on stderr.
 
 Coordination-graph learners run :mod:`sparse_learners.graph_loop` the same way
 (:func:`graph_episode_runner`), on a model that also offers ``coordination_graph``.
