@@ -22,10 +22,9 @@ def _relative_cells(state, grid_size):
     return [values[2 * i + 1] * grid_size + values[2 * i] for i in range(len(values) // 2)]
 
 
-@register_jitable
 def _close(a, b, distance, grid_size):
-    """The paper's predicate for two predators at relative cells ``a`` and ``b`` (compiled
-    inline into the engine by :func:`pursuit_env.model.active_pairs`)."""
+    """The paper's predicate for two predators at relative cells ``a`` and ``b`` (the engine
+    reads it from a table of every ``(a, b)``, made by :func:`pursuit_env.model.compiled_model`)."""
     if rules.distance(a, b, grid_size) <= distance:
         return True
     return rules.distance(a, 0, grid_size) <= distance and rules.distance(b, 0, grid_size) <= distance

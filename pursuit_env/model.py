@@ -19,7 +19,8 @@ documents the protocol in ``docs/learners.md``):
   :class:`CompiledGraph`), or ``None`` for ones the model does not compile. Here:
   :func:`pursuit_env.coordinating_pairs` (any ``distance``) with
   :class:`pursuit_env.coordination.GroupContexts`, via :func:`active_pairs` and
-  :func:`context_index`, which call the same predicate and index functions as the Python ones.
+  :func:`context_index`: the same predicate as the Python ones (tabulated from it once,
+  :func:`_close_table`) and the same index function.
 
 The three functions are ``numba.njit`` compiled and call the very functions of
 :mod:`pursuit_env.rules` that the ParallelEnv calls, with the same random stream: from
@@ -127,14 +128,14 @@ def active_pairs(state, data, out):
     """:func:`pursuit_env.coordinating_pairs` of ``state`` (cells ``[prey, predator_0, ...]``):
     writes the indices (into the lexicographic list of pairs) of the coordinating pairs into
     ``out``, in that order, and returns their count."""
-    relative, grid_size, distance, _ = data
+    relative, close, _ = data
     prey = state[0]
     n = len(state) - 1
     count = 0
     p = 0
     for i in range(n):
         for j in range(i + 1, n):
-            if coordination._close(relative[prey, state[1 + i]], relative[prey, state[1 + j]], distance, grid_size):
+            if close[relative[prey, state[1 + i]], relative[prey, state[1 + j]]]:
                 out[count] = p
                 count += 1
             p += 1
@@ -145,10 +146,21 @@ def active_pairs(state, data, out):
 def context_index(state, data, group, size):
     """:meth:`pursuit_env.coordination.GroupContexts.index` of the group ``group[:size]``
     in ``state`` (cells): the index of its own sub-state, or of the whole state."""
-    relative, _, _, whole_state = data
+    relative, _, whole_state = data
     if whole_state:
         return rules.relative_cells_index(state, relative, len(relative))
     return coordination.group_cells_index(state, group, size, relative, len(relative))
+
+
+@functools.lru_cache(maxsize=None)
+def _close_table(distance, grid_size):
+    """``table[a, b]``: :func:`pursuit_env.coordination._close` (the paper's predicate) of two
+    predators at relative cells ``a`` and ``b``, for every pair (bool, read-only; made once,
+    about 20 ms, since a learner asks for its graph at every ``learn`` call)."""
+    cells = range(grid_size * grid_size)
+    table = np.array([[coordination._close(a, b, distance, grid_size) for b in cells] for a in cells], dtype=np.bool_)
+    table.flags.writeable = False
+    return table
 
 
 def _pair_distance(function, grid_size):
@@ -198,7 +210,8 @@ def compiled_model(env):
         ours = [coordination.GroupContexts(env.n_predators, g, whole_state=whole) for whole in (False, True)]
         if distance is None or context not in ours:
             return None
-        return CompiledGraph(pairs, (relative, g, int(distance), context.whole_state), active_pairs, context_index)
+        return CompiledGraph(pairs, (relative, _close_table(int(distance), g), context.whole_state), active_pairs,
+                             context_index)
 
     return CompiledModel(
         n_agents=env.n_predators,

@@ -331,7 +331,8 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     (the values of the rules at the actions taken), ``targets``, ``agent_values``, an
     enumerated component's ``joint`` values and ``weights`` (``(1, largest_enumerated)``),
     ``scratch``, for enumerating a component each agent's ``position`` in it and prefix
-    ``digits``, its rules' ``bases``, ``lowers``, ``level_starts``, the ``levels`` of partial
+    ``digits`` (``digits[1 + k]`` the action of the agent at position ``k``; ``digits[0]``
+    stays 0, the row of a single-agent rule), its rules' ``bases``, ``lowers``, ``level_starts``, the ``levels`` of partial
     combinations (float64, two halves of ``largest_enumerated``: no level before the last
     holds more), a tuple for max-plus (:func:`sparse_learners.graphs.max_plus_workspace`'s
     arrays, then the component's ``action_counts``, ``factor_sizes``, ``factor_positions``,
@@ -345,7 +346,8 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     floats_2 = [np.empty(n) for n in (n_rules, n_rules, n_agents)]
     component = [np.empty((1, largest_enumerated)), np.empty((1, largest_enumerated)),
                  np.empty(max(largest_enumerated, max_actions))]
-    enumeration = [np.empty(n, np.int64) for n in (n_agents, n_agents, n_rules, n_rules, n_agents + 1)]
+    enumeration = [np.empty(n_agents, np.int64), np.zeros(n_agents + 1, np.int64)] + [
+        np.empty(n, np.int64) for n in (n_rules, n_rules, n_agents + 1)]
     max_plus = graphs.max_plus_workspace(max(n_agents, 2), n_rules, 2, max_actions) + (
         np.empty(n_agents, np.int64), np.empty(n_rules, np.int64), np.zeros((n_rules, 2), np.int64),
         np.empty(n_agents), np.empty(n_agents, np.int64))

@@ -22,11 +22,15 @@ tables come out bit for bit equal (tests/sparse_learners/test_graph_engine.py pr
 
 Every rule's table lives in one flat float64 array, its weights twin (``exp(rho / T)``) in
 another: group ``g``'s row ``r`` and joint action column ``c`` at ``offsets[g] + r * widths[g] + c``.
+
+In the hot loops an index known to be non-negative is cast to ``uint64``: numba then leaves
+out its check for a negative (wrapping) index, three or four instructions an access
+(docs/performance.md, session 13).
 """
 
 import math
 
-from numba import njit
+from numba import njit, uint64
 
 from sparse_learners import graphs, kernels
 
@@ -92,8 +96,8 @@ def find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, r
 def column(g, actions, group_agents, group_sizes, n_actions):
     """Row-major index of the group's joint action in ``actions``."""
     c = 0
-    for m in range(group_sizes[g]):
-        i = group_agents[g, m]
+    for m in range(group_sizes[uint64(g)]):
+        i = uint64(group_agents[uint64(g), m])
         c = c * n_actions[i] + actions[i]
     return c
 
@@ -122,11 +126,12 @@ def gather(root, n_rules, rule_groups, rule_rows, roots, offsets, widths, group_
     for level in range(n):
         level_starts[level] = n_factors
         for k in range(n_rules):
-            g = rule_groups[k]
-            if group_agents[g, group_sizes[g] - 1] != members[level]:
+            g = uint64(rule_groups[k])
+            size_g = group_sizes[g]
+            if group_agents[g, uint64(size_g - 1)] != members[level]:
                 continue
             base = offsets[g] + rule_rows[k] * widths[g]
-            lower = position[group_agents[g, 0]] if group_sizes[g] == 2 else -1
+            lower = position[uint64(group_agents[g, 0])] if size_g == 2 else -1
             f = n_factors
             while f > level_starts[level] and lowers[f - 1] > lower:  # insertion: ascending lower agent
                 bases[f], lowers[f] = bases[f - 1], lowers[f - 1]
@@ -181,51 +186,52 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
                 if lowers[r] >= 0:
                     rows = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[lowers[r]]]
                 for j in range(rows):
-                    top = source[bases[r] + j * d]
+                    row = bases[r] + j * d
+                    top = source[uint64(row)]
                     for a in range(1, d):
-                        if source[bases[r] + j * d + a] > top:
-                            top = source[bases[r] + j * d + a]
+                        if source[uint64(row + a)] > top:
+                            top = source[uint64(row + a)]
                     bounds[r, j] = top
-        for j in range(level):
+        for j in range(1, level + 1):
             digits[j] = 0
         for p in range(prefixes):
             skip = False
             if pruning and best >= 0:
                 r = first
                 if started:
-                    bound = levels[previous + p]
+                    bound = levels[uint64(previous + p)]
                 else:
-                    bound = bounds[r, digits[lowers[r]] if lowers[r] >= 0 else 0]
+                    bound = bounds[uint64(r), uint64(digits[uint64(lowers[uint64(r)] + 1)])]
                     r += 1
                 while r < end:
-                    bound = bound + bounds[r, digits[lowers[r]] if lowers[r] >= 0 else 0]
+                    bound = bound + bounds[uint64(r), uint64(digits[uint64(lowers[uint64(r)] + 1)])]
                     r += 1
                 skip = bound < best_value
             if not skip:
                 # run[:d]: this prefix followed by each action of the level's agent
                 r = first
                 if started:
-                    value = levels[previous + p]
+                    value = levels[uint64(previous + p)]
                     for a in range(d):
                         run[a] = value
                 else:
-                    row = bases[r] + (digits[lowers[r]] * d if lowers[r] >= 0 else 0)
+                    row = bases[uint64(r)] + digits[uint64(lowers[uint64(r)] + 1)] * d
                     for a in range(d):
-                        run[a] = source[row + a]
+                        run[a] = source[uint64(row + a)]
                     r += 1
                 while r < end:
-                    row = bases[r] + (digits[lowers[r]] * d if lowers[r] >= 0 else 0)
+                    row = bases[uint64(r)] + digits[uint64(lowers[uint64(r)] + 1)] * d
                     if multiply:
                         for a in range(d):
-                            run[a] = run[a] * source[row + a]
+                            run[a] = run[a] * source[uint64(row + a)]
                     else:
                         for a in range(d):
-                            run[a] = run[a] + source[row + a]
+                            run[a] = run[a] + source[uint64(row + a)]
                     r += 1
                 start = p * d
                 if not last:
                     for a in range(d):
-                        levels[current + start + a] = run[a]
+                        levels[uint64(current + start + a)] = run[a]
                 elif emit == FIRST_MAXIMUM:
                     for a in range(d):
                         if best < 0 or run[a] > best_value:
@@ -233,15 +239,15 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
                 elif emit == RUNNING_SUMS:
                     for a in range(d):
                         total_out += run[a]
-                        out[0, start + a] = total_out
+                        out[0, uint64(start + a)] = total_out
                 else:
                     for a in range(d):
-                        out[0, start + a] = run[a]
+                        out[0, uint64(start + a)] = run[a]
                         total_out += run[a]
-            m = level - 1
-            while m >= 0:  # the next prefix: the later agents faster
+            m = level
+            while m >= 1:  # the next prefix: the later agents faster
                 digits[m] += 1
-                if digits[m] < (RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[m]]):
+                if digits[m] < (RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[m - 1]]):
                     break
                 digits[m] = 0
                 m -= 1
@@ -316,8 +322,9 @@ def greedy_next(n_rules, rule_groups, rule_rows, flat, offsets, widths, group_ag
 def split_joint_action(a, n, members, n_actions, actions_out):
     """The component's row-major joint action ``a`` into its agents' ``actions_out``."""
     for m in range(n - 1, -1, -1):
-        actions_out[members[m]] = a % n_actions[members[m]]
-        a //= n_actions[members[m]]
+        d = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[m]]  # a constant: no division instruction
+        actions_out[members[m]] = a % d
+        a //= d
 
 
 @njit(_nrt=False, cache=CACHE)  # a call, not inlined: rarely taken, and inlined it lengthens the loop's compile
@@ -467,18 +474,18 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
     docs/learners.md), ``best`` the greedy joint action of the next state (unused if
     ``terminated``). Every target is computed before any value changes."""
     for k in range(n_rules):
-        g = rule_groups[k]
-        values[k] = flat[offsets[g] + rule_rows[k] * widths[g] + column(g, actions, group_agents, group_sizes,
-                                                                         n_actions)]
+        g = uint64(rule_groups[k])
+        values[k] = flat[uint64(offsets[g] + rule_rows[k] * widths[g] + column(g, actions, group_agents, group_sizes,
+                                                                                n_actions))]
     if share_scheme == kernels.SHARE_Q:
         for i in range(n_agents):
             agent_values[i] = 0.0
         for k in range(n_rules):
-            g = rule_groups[k]
+            g = uint64(rule_groups[k])
             for m in range(group_sizes[g]):
                 agent_values[group_agents[g, m]] += values[k] / group_sizes[g]
     for k in range(n_rules):
-        g = rule_groups[k]
+        g = uint64(rule_groups[k])
         if group_sizes[g] == n_agents:
             target = global_reward
         else:
@@ -489,12 +496,12 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
             inside, outside = 0.0, 0.0
             has_inside, has_outside = False, False
             for q in range(n_next):
-                h = next_groups[q]
+                h = uint64(next_groups[q])
                 shared = overlaps[g, h]
                 if shared == 0:
                     continue
-                value = flat[offsets[h] + next_rows[q] * widths[h] + column(h, best, group_agents, group_sizes,
-                                                                             n_actions)]
+                value = flat[uint64(offsets[h] + next_rows[q] * widths[h] + column(h, best, group_agents, group_sizes,
+                                                                                    n_actions))]
                 if shared == group_sizes[h]:
                     inside = value if not has_inside else inside + value
                     has_inside = True
@@ -510,7 +517,7 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
         others = 0.0
         has_others = False
         for p in range(n_rules):
-            h = rule_groups[p]
+            h = uint64(rule_groups[p])
             shared = overlaps[g, h]
             if p != k and shared:
                 term = shared / group_sizes[h] * values[p]
@@ -518,7 +525,7 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
                 has_others = True
         targets[k] = target - others if has_others else target
     for k in range(n_rules):
-        g = rule_groups[k]
-        c = offsets[g] + rule_rows[k] * widths[g] + column(g, actions, group_agents, group_sizes, n_actions)
+        g = uint64(rule_groups[k])
+        c = uint64(offsets[g] + rule_rows[k] * widths[g] + column(g, actions, group_agents, group_sizes, n_actions))
         flat[c] = (1.0 - alpha) * flat[c] + alpha * targets[k]
         flat_weights[c] = kernels.boltzmann_weight(flat[c], temperature)
