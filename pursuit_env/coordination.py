@@ -24,7 +24,7 @@ def _relative_cells(state, grid_size):
 
 def _close(a, b, distance, grid_size):
     """The paper's predicate for two predators at relative cells ``a`` and ``b`` (the engine
-    reads it from a table of every ``(a, b)``, made by :func:`pursuit_env.model.compiled_model`)."""
+    reads it from a table of every ``(a, b)``, :func:`pursuit_env.model._close_table`)."""
     if rules.distance(a, b, grid_size) <= distance:
         return True
     return rules.distance(a, 0, grid_size) <= distance and rules.distance(b, 0, grid_size) <= distance

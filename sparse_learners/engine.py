@@ -332,12 +332,13 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     enumerated component's ``joint`` values and ``weights`` (``(1, largest_enumerated)``),
     ``scratch``, for enumerating a component each agent's ``position`` in it and prefix
     ``digits`` (``digits[1 + k]`` the action of the agent at position ``k``; ``digits[0]``
-    stays 0, the row of a single-agent rule), its rules' ``bases``, ``lowers``, ``level_starts``, the ``levels`` of partial
-    combinations (float64, two halves of ``largest_enumerated``: no level before the last
-    holds more), a tuple for max-plus (:func:`sparse_learners.graphs.max_plus_workspace`'s
-    arrays, then the component's ``action_counts``, ``factor_sizes``, ``factor_positions``,
-    uniforms ``by_position`` and ``chosen`` actions), and the last-level rules' row ``bounds``
-    (float64 ``(n_rules, max_actions)``) of a first-maximum enumeration."""
+    stays 0, the row of a single-agent rule), its rules' ``bases``, ``lowers``,
+    ``level_starts``, the ``levels`` of partial combinations (float64, two halves of
+    ``largest_enumerated``: no level before the last holds more), a tuple for max-plus
+    (:func:`sparse_learners.graphs.max_plus_workspace`'s arrays, then the component's
+    ``action_counts``, ``factor_sizes``, ``factor_positions``, uniforms ``by_position`` and
+    ``chosen`` actions), and the last-level rules' row ``bounds`` (float64
+    ``(n_rules, max_actions)``) of a first-maximum enumeration."""
     n_rules = n_pairs + n_agents
     integers = [np.empty(n, np.int64) for n in (state_size, n_agents)]
     floats = [np.empty(n) for n in (n_agents, n_agents)]
