@@ -337,8 +337,10 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     ``largest_enumerated``: no level before the last holds more), a tuple for max-plus
     (:func:`sparse_learners.graphs.max_plus_workspace`'s arrays, then the component's
     ``action_counts``, ``factor_sizes``, ``factor_positions``, uniforms ``by_position`` and
-    ``chosen`` actions), and the last-level rules' row ``bounds`` (float64
-    ``(n_rules, max_actions)``) of a first-maximum enumeration."""
+    ``chosen`` actions), the last-level rules' row ``bounds`` (float64
+    ``(n_rules, max_actions)``) of a first-maximum enumeration, and for an update each
+    active rule's ``cells`` (its entry at the actions taken, in the flat tables) and the
+    ``next_values`` of the next state's rules at ``a*``."""
     n_rules = n_pairs + n_agents
     integers = [np.empty(n, np.int64) for n in (state_size, n_agents)]
     floats = [np.empty(n) for n in (n_agents, n_agents)]
@@ -353,4 +355,5 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
         np.empty(n_agents, np.int64), np.empty(n_rules, np.int64), np.zeros((n_rules, 2), np.int64),
         np.empty(n_agents), np.empty(n_agents, np.int64))
     return tuple(integers + floats + integers_2 + floats_2 + component + enumeration
-                 + [np.empty(2 * largest_enumerated), max_plus, np.empty((n_rules, max_actions))])
+                 + [np.empty(2 * largest_enumerated), max_plus, np.empty((n_rules, max_actions)),
+                    np.empty(n_rules, np.int64), np.empty(n_rules)])

@@ -417,7 +417,7 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
                 update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat,
                        flat_weights, offsets, widths, group_agents, group_sizes, overlaps, n_actions, n_agents, actions,
                        best, rewards, global_reward, alpha, gamma, share_scheme, temperature, values, targets,
-                       agent_values)
+                       agent_values, work[27], work[28])
             if terminated or steps >= max_steps:
                 break
             n_rules = n_next
@@ -469,14 +469,20 @@ def share(share_scheme, g, h, shared, group_agents, group_sizes, rewards, agent_
 @njit(inline="always", _nrt=False, cache=CACHE)
 def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, terminated, flat, flat_weights, offsets,
            widths, group_agents, group_sizes, overlaps, n_actions, n_agents, actions, best, rewards, global_reward, alpha,
-           gamma, share_scheme, temperature, values, targets, agent_values):
+           gamma, share_scheme, temperature, values, targets, agent_values, cells, next_values):
     """Every active rule's update (``CoordinationGraphLearners._learn``, formulas in
     docs/learners.md), ``best`` the greedy joint action of the next state (unused if
-    ``terminated``). Every target is computed before any value changes."""
+    ``terminated``). Every target is computed before any value changes: each rule's entry
+    and each next-state rule's value at ``a*`` is looked up once (``cells``, ``next_values``)."""
     for k in range(n_rules):
         g = uint64(rule_groups[k])
-        values[k] = flat[uint64(offsets[g] + rule_rows[k] * widths[g] + column(g, actions, group_agents, group_sizes,
-                                                                                n_actions))]
+        cells[k] = offsets[g] + rule_rows[k] * widths[g] + column(g, actions, group_agents, group_sizes, n_actions)
+        values[k] = flat[uint64(cells[k])]
+    if not terminated:
+        for q in range(n_next):
+            h = uint64(next_groups[q])
+            next_values[q] = flat[uint64(offsets[h] + next_rows[q] * widths[h] + column(h, best, group_agents,
+                                                                                       group_sizes, n_actions))]
     if share_scheme == kernels.SHARE_Q:
         for i in range(n_agents):
             agent_values[i] = 0.0
@@ -500,8 +506,7 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
                 shared = overlaps[g, h]
                 if shared == 0:
                     continue
-                value = flat[uint64(offsets[h] + next_rows[q] * widths[h] + column(h, best, group_agents, group_sizes,
-                                                                                    n_actions))]
+                value = next_values[q]
                 if shared == group_sizes[h]:
                     inside = value if not has_inside else inside + value
                     has_inside = True
@@ -525,7 +530,6 @@ def update(n_rules, rule_groups, rule_rows, n_next, next_groups, next_rows, term
                 has_others = True
         targets[k] = target - others if has_others else target
     for k in range(n_rules):
-        g = uint64(rule_groups[k])
-        c = uint64(offsets[g] + rule_rows[k] * widths[g] + column(g, actions, group_agents, group_sizes, n_actions))
+        c = uint64(cells[k])
         flat[c] = (1.0 - alpha) * flat[c] + alpha * targets[k]
         flat_weights[c] = kernels.boltzmann_weight(flat[c], temperature)
