@@ -161,8 +161,10 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
     that over ``0 .. k - 1`` by the rules whose highest agent is at ``k``, so a rule is
     looked up once per prefix of the agents it spans rather than once per joint action.
     For the first maximum, a prefix of the last level is skipped when an upper bound of its
-    entries (the same sums with each last-level rule's row maximum) is below the best entry
-    so far: rounding is monotone, so no skipped entry could have exceeded it."""
+    entries (the same sums with each last-level rule's row maximum, made for every prefix
+    first, one pass a rule) is below the best entry so far: rounding is monotone, so no
+    skipped entry could have exceeded it. A prefix not skipped has its digits divided out of
+    its index."""
     members, digits = work[11], work[20]
     bases, lowers, level_starts = work[21], work[22], work[23]
     levels, run, bounds = work[24], work[18], work[26]
@@ -192,59 +194,78 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
                         if source[uint64(row + a)] > top:
                             top = source[uint64(row + a)]
                     bounds[r, j] = top
+            # Each prefix's bound into levels[current + p], rule after rule in one pass each:
+            # prefix p is (x, the lower agent's action j, y), row-major.
+            for r in range(first, end):
+                lower = lowers[r]
+                outer, lower_actions, inner = 1, 1, prefixes  # a single-agent rule: one bound for all
+                if lower >= 0:
+                    lower_actions = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[lower]]
+                    for k in range(lower):
+                        outer *= RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[k]]
+                    inner = 1
+                    for k in range(lower + 1, level):
+                        inner *= RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[k]]
+                p = 0
+                for _x in range(outer):
+                    for j in range(lower_actions):
+                        top = bounds[uint64(r), uint64(j)]
+                        for _y in range(inner):
+                            if r != first:
+                                levels[uint64(current + p)] = levels[uint64(current + p)] + top
+                            elif started:
+                                levels[uint64(current + p)] = levels[uint64(previous + p)] + top
+                            else:
+                                levels[uint64(current + p)] = top
+                            p += 1
         for j in range(1, level + 1):
             digits[j] = 0
         for p in range(prefixes):
-            skip = False
-            if pruning and best >= 0:
-                r = first
-                if started:
-                    bound = levels[uint64(previous + p)]
-                else:
-                    bound = bounds[uint64(r), uint64(digits[uint64(lowers[uint64(r)] + 1)])]
-                    r += 1
-                while r < end:
-                    bound = bound + bounds[uint64(r), uint64(digits[uint64(lowers[uint64(r)] + 1)])]
-                    r += 1
-                skip = bound < best_value
-            if not skip:
-                # run[:d]: this prefix followed by each action of the level's agent
-                r = first
-                if started:
-                    value = levels[uint64(previous + p)]
+            if pruning:
+                if best >= 0 and levels[uint64(current + p)] < best_value:
+                    continue
+                q = uint64(p)  # the prefix's digits, the later agents faster (no odometer here)
+                for m in range(level, 0, -1):
+                    dm = uint64(RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[m - 1]])
+                    digits[m] = q % dm
+                    q //= dm
+            # run[:d]: this prefix followed by each action of the level's agent
+            r = first
+            if started:
+                value = levels[uint64(previous + p)]
+                for a in range(d):
+                    run[a] = value
+            else:
+                row = bases[uint64(r)] + digits[uint64(lowers[uint64(r)] + 1)] * d
+                for a in range(d):
+                    run[a] = source[uint64(row + a)]
+                r += 1
+            while r < end:
+                row = bases[uint64(r)] + digits[uint64(lowers[uint64(r)] + 1)] * d
+                if multiply:
                     for a in range(d):
-                        run[a] = value
-                else:
-                    row = bases[uint64(r)] + digits[uint64(lowers[uint64(r)] + 1)] * d
-                    for a in range(d):
-                        run[a] = source[uint64(row + a)]
-                    r += 1
-                while r < end:
-                    row = bases[uint64(r)] + digits[uint64(lowers[uint64(r)] + 1)] * d
-                    if multiply:
-                        for a in range(d):
-                            run[a] = run[a] * source[uint64(row + a)]
-                    else:
-                        for a in range(d):
-                            run[a] = run[a] + source[uint64(row + a)]
-                    r += 1
-                start = p * d
-                if not last:
-                    for a in range(d):
-                        levels[uint64(current + start + a)] = run[a]
-                elif emit == FIRST_MAXIMUM:
-                    for a in range(d):
-                        if best < 0 or run[a] > best_value:
-                            best, best_value = start + a, run[a]
-                elif emit == RUNNING_SUMS:
-                    for a in range(d):
-                        total_out += run[a]
-                        out[0, uint64(start + a)] = total_out
+                        run[a] = run[a] * source[uint64(row + a)]
                 else:
                     for a in range(d):
-                        out[0, uint64(start + a)] = run[a]
-                        total_out += run[a]
-            m = level
+                        run[a] = run[a] + source[uint64(row + a)]
+                r += 1
+            start = p * d
+            if not last:
+                for a in range(d):
+                    levels[uint64(current + start + a)] = run[a]
+            elif emit == FIRST_MAXIMUM:
+                for a in range(d):
+                    if best < 0 or run[a] > best_value:
+                        best, best_value = start + a, run[a]
+            elif emit == RUNNING_SUMS:
+                for a in range(d):
+                    total_out += run[a]
+                    out[0, uint64(start + a)] = total_out
+            else:
+                for a in range(d):
+                    out[0, uint64(start + a)] = run[a]
+                    total_out += run[a]
+            m = 0 if pruning else level
             while m >= 1:  # the next prefix: the later agents faster
                 digits[m] += 1
                 if digits[m] < (RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[m - 1]]):
