@@ -162,9 +162,9 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
     looked up once per prefix of the agents it spans rather than once per joint action.
     For the first maximum, a prefix of the last level is skipped when an upper bound of its
     entries (the same sums with each last-level rule's row maximum, made for every prefix
-    first, one pass a rule) is below the best entry so far: rounding is monotone, so no
-    skipped entry could have exceeded it. A prefix not skipped has its digits divided out of
-    its index."""
+    first by :func:`last_level_bounds`) is below the best entry so far: rounding is
+    monotone, so no skipped entry could have exceeded it. A prefix not skipped has its
+    digits divided out of its index."""
     members, digits = work[11], work[20]
     bases, lowers, level_starts = work[21], work[22], work[23]
     levels, run, bounds = work[24], work[18], work[26]
@@ -181,43 +181,10 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
         if first == end and not started:
             prefixes *= d
             continue
-        pruning = last and emit == FIRST_MAXIMUM
-        if pruning:  # bounds[r, j]: the maximum of rule r's entries along this agent, its lower agent at j
-            for r in range(first, end):
-                rows = 1
-                if lowers[r] >= 0:
-                    rows = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[lowers[r]]]
-                for j in range(rows):
-                    row = bases[r] + j * d
-                    top = source[uint64(row)]
-                    for a in range(1, d):
-                        if source[uint64(row + a)] > top:
-                            top = source[uint64(row + a)]
-                    bounds[r, j] = top
-            # Each prefix's bound into levels[current + p], rule after rule in one pass each:
-            # prefix p is (x, the lower agent's action j, y), row-major.
-            for r in range(first, end):
-                lower = lowers[r]
-                outer, lower_actions, inner = 1, 1, prefixes  # a single-agent rule: one bound for all
-                if lower >= 0:
-                    lower_actions = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[lower]]
-                    for k in range(lower):
-                        outer *= RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[k]]
-                    inner = 1
-                    for k in range(lower + 1, level):
-                        inner *= RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[k]]
-                p = 0
-                for _x in range(outer):
-                    for j in range(lower_actions):
-                        top = bounds[uint64(r), uint64(j)]
-                        for _y in range(inner):
-                            if r != first:
-                                levels[uint64(current + p)] = levels[uint64(current + p)] + top
-                            elif started:
-                                levels[uint64(current + p)] = levels[uint64(previous + p)] + top
-                            else:
-                                levels[uint64(current + p)] = top
-                            p += 1
+        pruning = last and emit == FIRST_MAXIMUM and prefixes > 1  # the first prefix is never skipped
+        if pruning:
+            last_level_bounds(source, level, first, end, prefixes, d, started, previous, current, members, bases,
+                              lowers, n_actions, levels, bounds)
         for j in range(1, level + 1):
             digits[j] = 0
         for p in range(prefixes):
@@ -276,6 +243,50 @@ def enumerate_joint(source, multiply, emit, n, n_actions, work, out):
         previous, current = current, previous
         prefixes *= d
     return total_out, best
+
+
+@njit(_nrt=False, cache=CACHE)  # a call, not inlined: in all four enumerations it would lengthen the compile
+def last_level_bounds(source, level, first, end, prefixes, d, started, previous, current, members, bases, lowers,
+                      n_actions, levels, bounds):
+    """For :func:`enumerate_joint`'s first maximum, an upper bound of each last-level
+    prefix's entries into ``levels[current + p]``: the prefix's value (``levels[previous + p]``
+    if ``started``) plus each of the level's rules ``first .. end - 1``'s row maximum, added in
+    the rules' order, as the entries add the rules' entries. ``bounds[r, j]``: rule ``r``'s row
+    maximum with its lower agent's action ``j``."""
+    for r in range(first, end):
+        rows = 1
+        if lowers[r] >= 0:
+            rows = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[lowers[r]]]
+        for j in range(rows):
+            row = bases[r] + j * d
+            top = source[uint64(row)]
+            for a in range(1, d):
+                if source[uint64(row + a)] > top:
+                    top = source[uint64(row + a)]
+            bounds[r, j] = top
+    # One pass a rule over the prefixes: prefix p is (x, the lower agent's action j, y), row-major.
+    for r in range(first, end):
+        lower = lowers[r]
+        outer, lower_actions, inner = 1, 1, prefixes  # a single-agent rule: one bound for all
+        if lower >= 0:
+            lower_actions = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[lower]]
+            for k in range(lower):
+                outer *= RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[k]]
+            inner = 1
+            for k in range(lower + 1, level):
+                inner *= RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[members[k]]
+        p = 0
+        for _x in range(outer):
+            for j in range(lower_actions):
+                top = bounds[uint64(r), uint64(j)]
+                for _y in range(inner):
+                    if r != first:
+                        levels[uint64(current + p)] = levels[uint64(current + p)] + top
+                    elif started:
+                        levels[uint64(current + p)] = levels[uint64(previous + p)] + top
+                    else:
+                        levels[uint64(current + p)] = top
+                    p += 1
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
