@@ -70,7 +70,7 @@ v0: first release; any number of predators (``n_predators``, ``capture_support``
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from numbers import Integral, Real
 
 import numpy as np
@@ -123,11 +123,12 @@ class PredatorPreyEnv(ParallelEnv):
             raise ValueError(f"grid_size must be an integer >= 3, got {grid_size!r}")
         if isinstance(n_predators, bool) or not isinstance(n_predators, Integral) or n_predators < 2:
             raise ValueError(f"n_predators must be an integer >= 2, got {n_predators!r}")
+        grid_size, n_predators = int(grid_size), int(n_predators)  # no fixed-width numpy arithmetic below
         if n_predators + 1 > grid_size * grid_size - 1:
             raise ValueError(f"n_predators={n_predators} is too many for a {grid_size}x{grid_size} grid: the "
                              f"predators and the prey need n_predators + 1 <= grid_size**2 - 1 = "
                              f"{grid_size * grid_size - 1} cells (one left free)")
-        most_support = min(int(n_predators) - 1, 3)  # a mover's supporters stand on the prey's other 3 neighbours
+        most_support = min(n_predators - 1, 3)  # a mover's supporters stand on the prey's other 3 neighbours
         if (isinstance(capture_support, bool) or not isinstance(capture_support, Integral)
                 or not 0 <= capture_support <= most_support):
             raise ValueError(f"capture_support must be an integer in [0, {most_support}] with {n_predators} predators"
@@ -140,7 +141,7 @@ class PredatorPreyEnv(ParallelEnv):
             ("failed_capture_reward", failed_capture_reward),
             ("step_reward", step_reward),
         ):
-            if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
+            if isinstance(value, bool) or not isinstance(value, Real) or not _finite(value):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
         if (
             isinstance(prey_stay_probability, bool)
@@ -152,9 +153,9 @@ class PredatorPreyEnv(ParallelEnv):
             raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
         if not isinstance(relocate_on_collision, (bool, np.bool_)):
             raise ValueError(f"relocate_on_collision must be True or False, got {relocate_on_collision!r}")
-        if observation_format not in OBSERVATION_FORMATS:
+        if not isinstance(observation_format, str) or observation_format not in OBSERVATION_FORMATS:
             raise ValueError(f"observation_format must be one of {list(OBSERVATION_FORMATS)}, got {observation_format!r}")
-        if render_mode is not None and render_mode not in _render.RENDER_MODES:
+        if render_mode is not None and (not isinstance(render_mode, str) or render_mode not in _render.RENDER_MODES):
             raise ValueError(f"render_mode must be None or one of {list(_render.RENDER_MODES)}, got {render_mode!r}")
 
         self.grid_size = int(grid_size)
@@ -246,11 +247,7 @@ class PredatorPreyEnv(ParallelEnv):
         ``options={"positions": {...}}`` fixes the start (see the module docstring);
         the arguments are validated before anything changes.
         """
-        if self.render_mode == "human" and self._window is None:
-            _render.require_pygame()  # before anything changes
-        cells = None
-        if options is not None and "positions" in options:
-            cells = self._cells_from_positions(options["positions"])
+        cells = self._validated_reset(options)
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         if cells is None:
@@ -504,16 +501,29 @@ class PredatorPreyEnv(ParallelEnv):
             raise ValueError(f"actions must name exactly the live agents {self.agents}: missing {missing}, not live or unknown {unknown}")
         return tuple(_validated_action(agent, actions[agent]) for agent in self.possible_agents)
 
+    def _validated_reset(self, options):
+        """The start cells ``options`` fix (``None``: a random start), or an exception naming
+        what is wrong; changes nothing (``reset`` and the joint view's call it first)."""
+        if self.render_mode == "human" and self._window is None:
+            _render.require_pygame()
+        if options is None:
+            return None
+        if not isinstance(options, Mapping):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+        return self._cells_from_positions(options["positions"]) if "positions" in options else None
+
     def _cells_from_positions(self, positions):
         names = ["prey", *self.possible_agents]
         if not isinstance(positions, Mapping) or set(positions) != set(names):
-            got = sorted(positions) if isinstance(positions, Mapping) else type(positions).__name__
+            got = sorted(positions, key=repr) if isinstance(positions, Mapping) else type(positions).__name__
             raise ValueError(f'options["positions"] must map exactly {names} to (x, y), got {got}')
         g = self.grid_size
         cells = []
         for name in names:
             xy = positions[name]
             try:
+                if not isinstance(xy, (Sequence, np.ndarray)):  # a set's or a dict's order is no (x, y)
+                    raise TypeError
                 x, y = xy
             except (TypeError, ValueError):
                 raise ValueError(f"position of {name} must be an (x, y) pair, got {xy!r}") from None
@@ -528,6 +538,14 @@ class PredatorPreyEnv(ParallelEnv):
     def _require_reset(self, what):
         if self._cells is None:
             raise RuntimeError(f"{what} is undefined before the first reset()")
+
+
+def _finite(value):
+    """Whether the real ``value`` is a finite float (an int too large for a float is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def _validated_action(agent, action):

@@ -78,9 +78,16 @@ class TransitionModel:
         return self.mixtures.shape[0]
 
     def row(self, state, joint_action):
-        """Row index of ``(state, joint_action)``; ``joint_action`` an index or an ``(a_0, a_1)`` pair."""
-        if not isinstance(joint_action, (int, np.integer)):
-            joint_action = int(np.ravel_multi_index(tuple(joint_action), self.action_shape))
+        """Row index of ``(state, joint_action)``: ``state`` in ``[0, n_states)``, ``joint_action``
+        an index in ``[0, n_actions)`` or an ``(a_0, a_1)`` pair; a ValueError names anything else."""
+        if not _index_below(state, self.n_states):
+            raise ValueError(f"state must be an integer in [0, {self.n_states}), got {state!r}")
+        if not _index_below(joint_action, self.n_actions):
+            pair = tuple(joint_action) if isinstance(joint_action, (tuple, list)) or np.ndim(joint_action) == 1 else ()
+            if len(pair) != len(self.action_shape) or not all(map(_index_below, pair, self.action_shape)):
+                raise ValueError(f"joint_action must be an integer in [0, {self.n_actions}) or a pair of actions in "
+                                 f"[0, {self.action_shape[0]}), got {joint_action!r}")
+            joint_action = np.ravel_multi_index(pair, self.action_shape)
         return int(state) * self.n_actions + int(joint_action)
 
     def next_state_distribution(self, state, joint_action):
@@ -91,6 +98,11 @@ class TransitionModel:
         if weights.nnz:
             dist = dist + (weights @ self.mixtures).toarray().ravel()
         return dist
+
+
+def _index_below(value, bound):
+    """Whether ``value`` is an integer (not a bool) in ``[0, bound)``."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)) and 0 <= value < bound
 
 
 def transition_model(env=None, **kwargs):

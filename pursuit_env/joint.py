@@ -29,18 +29,20 @@ class PredatorPreyJointEnv(gymnasium.Env):
         self.action_space = spaces.MultiDiscrete([self.game.action_space(a).n for a in self.game.possible_agents], dtype=np.int64)
 
     def reset(self, *, seed=None, options=None):
-        if options is not None and "positions" in options:
-            self.game._cells_from_positions(options["positions"])  # reject bad positions before reseeding
+        self.game._validated_reset(options)  # reject bad options before reseeding
         super().reset(seed=seed)
         self.game.np_random = self.np_random  # one stream: Gymnasium's seeding drives the game
         _, infos = self.game.reset(options=options)
         return self.game.state(), self._info(infos, dict.fromkeys(self.game.possible_agents, 0.0))
 
     def step(self, action):
-        action = np.asarray(action)
-        if action.shape != (len(self.game.possible_agents),):
-            raise ValueError(f"joint action must have shape ({len(self.game.possible_agents)},), got {action!r}")
-        _, rewards, terminations, truncations, infos = self.game.step(dict(zip(self.game.possible_agents, action.tolist())))
+        # The elements go to the ParallelEnv as they are, which checks each (a list's bool is
+        # rejected there; numpy would have made ``[True, 4]`` an int array).
+        n = len(self.game.possible_agents)
+        elements = action.tolist() if isinstance(action, np.ndarray) and action.ndim == 1 else action
+        if not isinstance(elements, (list, tuple)) or len(elements) != n:
+            raise ValueError(f"joint action must have shape ({n},), got {action!r}")
+        _, rewards, terminations, truncations, infos = self.game.step(dict(zip(self.game.possible_agents, elements)))
         agent = self.game.possible_agents[0]
         info = self._info(infos, rewards)
         return self.game.state(), info["global_reward"], terminations[agent], truncations[agent], info

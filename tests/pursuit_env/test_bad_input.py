@@ -6,9 +6,11 @@ is not simply rejecting everything.
 """
 
 import math
+import sys
 
 import numpy as np
 import pytest
+from gymnasium.error import DependencyNotInstalled
 
 from pursuit_env import PredatorPreyEnv, PredatorPreyJointEnv
 
@@ -143,6 +145,8 @@ def test_step_after_truncation():
         ({P0: (1, 2, 3)}, rf"position of {P0} must be an \(x, y\) pair"),
         ({P0: 12}, rf"position of {P0} must be an \(x, y\) pair"),
         ({P0: None}, rf"position of {P0} must be an \(x, y\) pair"),
+        ({P0: {1: "a", 2: "b"}}, rf"position of {P0} must be an \(x, y\) pair"),  # a dict's keys are no pair
+        ({P0: {1, 2}}, rf"position of {P0} must be an \(x, y\) pair"),  # nor is a set, in its own order
         ({P0: (5, 5)}, "positions overlap"),
         ({P1: (4, 5)}, "positions overlap"),
     ],
@@ -161,6 +165,7 @@ def test_reset_with_bad_position(env, change, match):
         {},
         [(5, 5), (4, 5), (5, 4)],
         None,
+        {"prey": (5, 5), 0: (4, 5), P1: (5, 4)},  # keys of mixed types: named, not a failed sort
     ],
 )
 def test_reset_with_missing_or_extra_keys(env, positions):
@@ -228,6 +233,12 @@ def test_good_positions_variants_are_accepted():
         ({"render_mode": "rgb"}, r"render_mode must be None or one of \['ansi', 'rgb_array', 'human'\], got 'rgb'"),
         ({"render_mode": "Human"}, "render_mode must be None or one of"),
         ({"render_mode": 1}, "render_mode must be None or one of"),
+        ({"render_mode": ["ansi"]}, "render_mode must be None or one of"),  # unhashable: no TypeError from a lookup
+        ({"observation_format": ["box"]}, "observation_format must be one of"),
+        ({"capture_reward": 10**400}, "capture_reward must be a finite number"),  # too large for a float
+        # numpy integers are accepted; their fixed-width arithmetic must not wrap the limit
+        ({"n_predators": np.int8(127)}, "n_predators=127 is too many for a 10x10 grid"),
+        ({"n_predators": np.uint8(255)}, "n_predators=255 is too many"),
     ],
 )
 def test_invalid_constructor_arguments(kwargs, match):
@@ -241,6 +252,7 @@ def test_valid_constructor_edge_values():
     for kwargs in (
         {"grid_size": 3},
         {"grid_size": np.int64(5)},
+        {"grid_size": np.int8(12)},  # 144 cells, though 12 * 12 wraps in int8
         {"prey_stay_probability": 0},
         {"prey_stay_probability": 1},
         {"max_cycles": 1},
@@ -278,6 +290,18 @@ def test_joint_env_out_of_range_and_wrong_type_actions(joint):
     assert_rejected(joint.game, lambda: joint.step([5, 0]), ValueError, r"action for predator_0 must be in \[0, 5\)")
     assert_rejected(joint.game, lambda: joint.step([0, -1]), ValueError, r"action for predator_1 must be in")
     assert_rejected(joint.game, lambda: joint.step([0.5, 1]), TypeError, "action for predator_0 must be an integer")
+    # a bool beside an int: numpy would make the pair an int array, so the elements are checked as given
+    assert_rejected(joint.game, lambda: joint.step([True, 4]), TypeError, "action for predator_0 must be an integer")
+    assert_rejected(joint.game, lambda: joint.step(np.array([0.0, 1.0])), TypeError, "action for predator_0 must be")
+
+
+@pytest.mark.parametrize("action", [[1, 4], (1, 4), np.array([1, 4]), [np.int64(1), np.uint8(4)]])
+def test_joint_env_accepts_integer_sequences(joint, action):
+    reference = PredatorPreyJointEnv()
+    reference.reset(seed=4)
+    reference.step([0, 0])
+    assert joint.step(action)[1:] == reference.step([1, 4])[1:]
+    assert joint.game.positions == reference.game.positions
 
 
 # -- state encoding -----------------------------------------------------------------
@@ -334,3 +358,24 @@ def test_joint_env_rejected_reset_keeps_the_stream():
     with pytest.raises(ValueError, match="positions"):
         env.reset(seed=99, options={"positions": {"prey": (0, 0)}})
     assert env.np_random.bit_generator.state == before
+
+
+def test_joint_env_rejected_human_reset_keeps_the_stream(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pygame", None)  # a plain install: import pygame -> ImportError
+    env = PredatorPreyJointEnv(render_mode="human")
+    before, game_stream = env.np_random.bit_generator.state, env.game.np_random
+    with pytest.raises(DependencyNotInstalled, match="pygame"):
+        env.reset(seed=99)
+    assert env.np_random.bit_generator.state == before and env.game.np_random is game_stream
+    assert env.np_random_seed != 99
+
+
+@pytest.mark.parametrize("make", [PredatorPreyEnv, PredatorPreyJointEnv])
+def test_options_must_be_a_mapping(make):
+    env = make()
+    env.reset(seed=3)
+    game = env if isinstance(env, PredatorPreyEnv) else env.game
+    before = snapshot(game)
+    with pytest.raises(TypeError, match="options must be a dict or None, got int"):
+        env.reset(seed=5, options=5)
+    assert snapshot(game) == before

@@ -441,3 +441,26 @@ def test_joint_action_table(model):
         exact.joint_action_table(model, policy[:-1])
     with pytest.raises(ValueError, match="outside"):
         exact.joint_action_table(model, policy + 1)
+
+
+def test_row_accepts_indices_and_pairs(model):
+    assert model.row(1, 0) == 25 and model.row(np.int64(1), (0, 3)) == 28 and model.row(2, np.array([1, 1])) == 56
+    assert model.row(9701, np.int32(24)) == 9701 * 25 + 24
+
+
+@pytest.mark.parametrize("state, joint_action, match", [
+    (0, 25, "joint_action must be an integer in"),  # would alias state 1's first row
+    (-1, 0, r"state must be an integer in \[0, 9702\)"),  # would wrap to the last state
+    (9702, 0, "state must be an integer"),
+    (1.9, 0, "state must be an integer"),
+    (True, 0, "state must be an integer"),
+    (0, (5, 0), "pair of actions in"),
+    (0, (0, -1), "pair of actions in"),
+    (0, (1,), "pair of actions in"),
+    (0, 1.0, "joint_action must be an integer"),
+])
+def test_row_rejects_what_is_not_a_row(model, state, joint_action, match):
+    with pytest.raises(ValueError, match=match):
+        model.row(state, joint_action)
+    with pytest.raises(ValueError, match=match):
+        model.next_state_distribution(state, joint_action)
