@@ -71,6 +71,7 @@ class TabularLearners:
         if not callable(coordinated):
             raise TypeError(f"coordinated must be a callable predicate on the table key, got {coordinated!r}")
         key = _checked_key(key, env, self._joint_values)
+        _check_encoders(key, len(self.agents), state_encoder, observation_encoders)
         self.coordinated = coordinated
         self._n_joint_actions = int(np.prod(self.n_actions))
         self.key = key
@@ -100,20 +101,7 @@ class TabularLearners:
         """Check and hold the hyperparameters, read the agents and their action spaces, and
         seed the exploration and game streams (common to every tabular learner)."""
         parallel_env_checked(env)
-        _check_number("alpha", alpha, 0.0, 1.0, low_open=True)
-        _check_number("gamma", gamma, 0.0, 1.0, high_open=True)
-        _check_number("temperature", temperature, 0.0, math.inf, low_open=True, high_open=True)
-        _check_number("epsilon", epsilon, 0.0, 1.0)
-        _check_number("initial_q", initial_q, -math.inf, math.inf, low_open=True, high_open=True)
-        if exploration not in _EXPLORATION:
-            raise ValueError(f"exploration must be one of {sorted(_EXPLORATION)}, got {exploration!r}")
-        if shares not in kernels.SHARE_SCHEMES:
-            raise ValueError(f"shares must be one of {sorted(kernels.SHARE_SCHEMES)}, got {shares!r}")
-        if greedy_ties not in GREEDY_TIES:
-            raise ValueError(f"greedy_ties must be one of {list(GREEDY_TIES)}, got {greedy_ties!r}")
-        self.alpha, self.gamma, self._temperature = float(alpha), float(gamma), float(temperature)
-        self.initial_q, self.epsilon = float(initial_q), float(epsilon)
-        self.exploration, self.shares, self.greedy_ties = exploration, shares, greedy_ties
+        self._set_hyperparameters(alpha, gamma, temperature, initial_q, exploration, epsilon, shares, greedy_ties)
         self.agents = list(env.possible_agents)
         counts, self._action_starts = action_counts(env, self.agents)
         self.n_actions = np.array(counts, dtype=np.int64)
@@ -122,6 +110,23 @@ class TabularLearners:
         self._env_seed = int(seeds.spawn(1)[0].generate_state(1, np.uint32)[0])
         self._engine_env_rng = None  # the engine's game stream, created on its first learn
         self.episodes_trained = 0
+
+    def _set_hyperparameters(self, alpha, gamma, temperature, initial_q, exploration, epsilon, shares, greedy_ties):
+        """Check and hold the hyperparameters (the constructor's and a loaded archive's)."""
+        _check_number("alpha", alpha, 0.0, 1.0, low_open=True)
+        _check_number("gamma", gamma, 0.0, 1.0, high_open=True)
+        _check_number("temperature", temperature, 0.0, math.inf, low_open=True, high_open=True)
+        _check_number("epsilon", epsilon, 0.0, 1.0)
+        _check_number("initial_q", initial_q, -math.inf, math.inf, low_open=True, high_open=True)
+        if not isinstance(exploration, str) or exploration not in _EXPLORATION:
+            raise ValueError(f"exploration must be one of {sorted(_EXPLORATION)}, got {exploration!r}")
+        if not isinstance(shares, str) or shares not in kernels.SHARE_SCHEMES:
+            raise ValueError(f"shares must be one of {sorted(kernels.SHARE_SCHEMES)}, got {shares!r}")
+        if not isinstance(greedy_ties, str) or greedy_ties not in GREEDY_TIES:
+            raise ValueError(f"greedy_ties must be one of {list(GREEDY_TIES)}, got {greedy_ties!r}")
+        self.alpha, self.gamma, self._temperature = float(alpha), float(gamma), float(temperature)
+        self.initial_q, self.epsilon = float(initial_q), float(epsilon)
+        self.exploration, self.shares, self.greedy_ties = exploration, shares, greedy_ties
 
     @property
     def temperature(self):
@@ -289,6 +294,7 @@ class TabularLearners:
         """
         action_array, reward_array, global_reward = self._checked_transition(observations, actions, rewards,
                                                                              next_observations, global_reward)
+        terminated = _checked_flag("terminated", terminated)
         rows = np.empty(len(self.agents), dtype=np.int64)
         next_rows = np.empty(len(self.agents), dtype=np.int64)
         coordinated, row = self._situation(observations, state, rows)
@@ -322,7 +328,7 @@ class TabularLearners:
         "terminated": bool (episodes,)}`` (``returns``: the global reward summed).
         """
         _check_count("episodes", episodes)
-        parallel_env_checked(env)
+        self._check_env(env)
         model = self._model(env, backend)
         stats = _empty_stats(episodes)
         if model is not None:
@@ -370,7 +376,7 @@ class TabularLearners:
             n_episodes = len(starts) * repeats
         if max_steps is not None:
             _check_count("max_steps", max_steps)
-        parallel_env_checked(env)
+        self._check_env(env)
         env_seed, tie_seed = np.random.SeedSequence(seed).spawn(2)
         env_seed = int(env_seed.generate_state(1, np.uint32)[0])
         tie_rng = np.random.default_rng(tie_seed)
@@ -504,10 +510,23 @@ class TabularLearners:
         self._check_agents(observations)
         self._check_agents(next_observations)
         action_array = self._action_array(actions)
-        reward_array = np.array([float(rewards[agent]) for agent in self._checked(rewards, "rewards")])
+        reward_array = np.array([_finite_number(f"reward of {agent}", rewards[agent])
+                                 for agent in self._checked(rewards, "rewards")])
         if global_reward is None:
-            global_reward = float(kernels.reward_sum(reward_array))
-        return action_array, reward_array, float(global_reward)
+            return action_array, reward_array, float(kernels.reward_sum(reward_array))
+        return action_array, reward_array, _finite_number("global_reward", global_reward)
+
+    def _check_env(self, env):
+        """A TypeError or ValueError unless ``env`` is a ParallelEnv with this learner's agents
+        and action spaces (``learn`` and ``evaluate`` run on it)."""
+        parallel_env_checked(env)
+        agents = list(env.possible_agents)
+        if agents != self.agents:
+            raise ValueError(f"the env's agents {agents} are not this learner's {self.agents}")
+        counts, starts = action_counts(env, agents)
+        if counts != self.n_actions.tolist() or starts != list(self._action_starts):
+            raise ValueError(f"the env's action spaces (counts {counts}, starts {starts}) are not this learner's "
+                             f"(counts {self.n_actions.tolist()}, starts {list(self._action_starts)})")
 
     def _check_live_agents(self, env, steps):
         if len(env.agents) != len(self.agents) or set(env.agents) != set(self.agents):
@@ -618,6 +637,9 @@ class TabularLearners:
         foreign or mismatched file. ``coordinated`` is needed only to keep growing
         tables (states unseen at save time); without it such a state raises. A learner
         built with a ``state_encoder`` (or ``observation_encoders``) needs the same again."""
+        if coordinated is not None and issubclass(cls, (IndependentLearners, MDPLearners)):
+            raise TypeError(f"{cls.__name__} coordinate {'nowhere' if issubclass(cls, IndependentLearners) else 'everywhere'}"
+                            " by definition; load() takes no coordinated= for them")
         meta, arrays = cls._read_archive(path)
         if meta.get("custom_keys") and state_encoder is None and observation_encoders is None:
             raise ValueError(f"{path}: saved with a custom state_encoder or observation_encoders; pass the same to load()")
@@ -626,6 +648,7 @@ class TabularLearners:
             learner._restore(meta, arrays, coordinated, state_encoder, observation_encoders)
         except (KeyError, TypeError, ValueError, IndexError) as error:
             raise ValueError(f"{path}: inconsistent learner archive ({error!r})") from error
+        _check_encoders(learner.key, len(learner.agents), state_encoder, observation_encoders)
         return learner
 
     def _restore(self, meta, arrays, coordinated, state_encoder=None, observation_encoders=None):
@@ -645,6 +668,12 @@ class TabularLearners:
         self._obs_rows = [{tuple(k): int(r) for k, r in rows} for rows in meta["observation_rows"]]
         self._n_joint_rows = sum(1 for c, _ in self._rows.values() if c)
         self._n_ind_rows = len(self._rows) - self._n_joint_rows
+        # The kernels index the tables by these rows unchecked: each table's rows 0 .. n - 1, each once.
+        for rows, what in ((sorted(r for c, r in self._rows.values() if c), "joint"),
+                           (sorted(r for c, r in self._rows.values() if not c), "individual"),
+                           *((sorted(own.values()), f"{agent}'s") for agent, own in zip(self.agents, self._obs_rows))):
+            if rows != list(range(len(rows))):
+                raise ValueError(f"the stored {what} rows are not 0 .. {len(rows) - 1}, each once")
         self._joint_q = np.array(arrays["joint_q"], dtype=np.float64)
         self._set_ind_q(np.array(arrays["ind_q"], dtype=np.float64))
         n_ind = max([self._n_ind_rows] + [len(r) for r in self._obs_rows])
@@ -655,6 +684,11 @@ class TabularLearners:
         if self._exact:
             self._index_coordinated = arrays["index_coordinated"].astype(np.bool_)
             self._index_row = arrays["index_row"].astype(np.int64)
+            # The engine's index arrays: every stored state's situation, once.
+            if (self._index_coordinated.shape != (len(self._rows),) or self._index_row.shape != (len(self._rows),)
+                    or sorted(zip(self._index_coordinated.tolist(), self._index_row.tolist()))
+                    != sorted(self._rows.values())):
+                raise ValueError("the exact state index does not hold each stored state's row once")
         self._encode_state = state_encoder or _as_key
         self._encode_observation = observation_encoders or [_as_key] * len(self.agents)
         self._scratch = np.empty(kernels.scratch_size(self._n_joint_actions, self.n_actions))
@@ -662,11 +696,9 @@ class TabularLearners:
     def _restore_common(self, meta):
         """Set what :meth:`_common_meta` saved."""
         h = meta["hyperparameters"]
-        self.alpha, self.gamma, self._temperature = h["alpha"], h["gamma"], h["temperature"]
-        self.initial_q, self.exploration, self.epsilon, self.shares = h["initial_q"], h["exploration"], h["epsilon"], h["shares"]
-        self.greedy_ties = h.get("greedy_ties", "random")  # archives from before the option broke ties at random
-        if self.greedy_ties not in GREEDY_TIES:
-            raise ValueError(f"unknown greedy_ties {self.greedy_ties!r}")
+        self._set_hyperparameters(h["alpha"], h["gamma"], h["temperature"], h["initial_q"], h["exploration"],
+                                  h["epsilon"], h["shares"],
+                                  h.get("greedy_ties", "random"))  # archives from before the option: random ties
         self.agents = list(meta["agents"])
         self.n_actions = np.array(meta["n_actions"], dtype=np.int64)
         self._action_starts = list(meta["action_starts"])
@@ -746,9 +778,12 @@ def step_env(env, agents, actions, reward_array):
         reward_array[i] = rewards[agent]
     info = infos[agents[0]]
     global_reward = info["global_reward"] if "global_reward" in info else float(kernels.reward_sum(reward_array))
-    terminated = any(terminations.values())
-    ended = terminated or any(truncations.values())
-    return observations, global_reward, terminated, ended
+    ending = [agent for agent in agents if terminations[agent] or truncations[agent]]
+    if ending and len(ending) != len(agents):  # the joint update has no value for the agents that go on
+        raise RuntimeError(f"tabular learners need the episode to end for every agent of {agents} together; "
+                           f"this step ended it for {ending} only")
+    terminated = any(terminations[agent] for agent in agents)
+    return observations, global_reward, terminated, bool(ending)
 
 
 _NO_STATISTICS = (np.zeros((0, 0)),) * 3  # the engine's statistics arguments of a learner that keeps none
@@ -776,6 +811,25 @@ def _checked_key(key, env, joint_values):
         raise ValueError('key="own_observation" gives each agent a table of its own; only IndependentLearners hold '
                          'no joint values: use key="state" or key="observations" (one key for all agents)')
     return key
+
+
+def _check_encoders(key, n_agents, state_encoder, observation_encoders):
+    """A TypeError or ValueError unless the encoders given are the ones ``key`` uses."""
+    if key == "own_observation":
+        if state_encoder is not None:
+            raise ValueError('key="own_observation" keys each agent on its own observation: pass observation_encoders, '
+                             'not state_encoder')
+        if observation_encoders is not None and (
+                not isinstance(observation_encoders, (list, tuple)) or len(observation_encoders) != n_agents
+                or not all(map(callable, observation_encoders))):
+            raise TypeError(f"observation_encoders must be a list of {n_agents} callables, one per agent, got "
+                            f"{observation_encoders!r}")
+    else:
+        if observation_encoders is not None:
+            raise ValueError(f'observation_encoders apply with key="own_observation" only; key={key!r} is encoded by '
+                             'state_encoder')
+        if state_encoder is not None and not callable(state_encoder):
+            raise TypeError(f"state_encoder must be a callable, got {state_encoder!r}")
 
 
 def shared_key_encoder(env, key, agents):
@@ -807,13 +861,38 @@ def _as_key(x):
 
 
 def _check_number(name, value, low, high, *, low_open=False, high_open=False):
-    if isinstance(value, bool) or not isinstance(value, Real) or math.isnan(value):
+    if isinstance(value, bool) or not isinstance(value, Real):
         raise ValueError(f"{name} must be a number, got {value!r}")
-    below = value <= low if low_open else value < low
-    above = value >= high if high_open else value > high
+    number = _float(value)
+    if math.isnan(number):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    below = number <= low if low_open else number < low
+    above = number >= high if high_open else number > high
     if below or above:
         interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
         raise ValueError(f"{name} must be in {interval}, got {value!r}")
+
+
+def _checked_flag(name, value):
+    """``value`` as a bool, or a TypeError naming it unless it is a bool."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _finite_number(name, value):
+    """``value`` as a float, or a ValueError naming it unless it is a finite real number."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) or not math.isfinite(_float(value)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _float(value):
+    """``float(value)``; an int beyond a float's range is the infinity of its sign."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 def _check_count(name, value):

@@ -31,7 +31,10 @@ def has_state(env):
 
 
 def parallel_env_checked(env):
-    """``env``, or a TypeError if it is an AEC env (naming PettingZoo's conversion)."""
+    """``env``, or a TypeError if it is no PettingZoo env, or an AEC env (naming PettingZoo's conversion)."""
+    if not (hasattr(env, "possible_agents") and hasattr(env, "action_space") and hasattr(env, "unwrapped")):
+        raise TypeError(f"these learners need a PettingZoo ParallelEnv (possible_agents, action_space(agent), step, "
+                        f"reset), got {type(env).__name__}")
     if hasattr(env, "agent_iter") and hasattr(env, "last"):
         name = getattr(env, "metadata", {}).get("name") or type(env).__name__
         parallelizable = getattr(env, "metadata", {}).get("is_parallelizable", False)

@@ -31,7 +31,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sparse_learners import kernels
-from sparse_learners.learners import TabularLearners, _as_key, _check_count, _check_number
+from sparse_learners.learners import TabularLearners, _as_key, _check_count, _check_number, _state_space
 from sparse_learners.spaces import key_encoder
 
 
@@ -204,7 +204,7 @@ class UtileCoordinationLearners(TabularLearners):
         self.window, self.test_every = (None if window is None else int(window)), int(test_every)
         self._ind_keys = []  # row of the individual table -> state key, for the rows in use
         super().__init__(env, coordinated=_uncoordinated, **kwargs)
-        self._state_space = env.state_space if self.key == "state" else None  # for decoding the learned states
+        self._state_space = _state_space(env) if self.key == "state" else None  # for decoding the learned states
         self._key_index = {key: i for i, key in enumerate(self._rows)} if self._exact else None
         shape = (len(self._ind_q), self._n_joint_actions)
         self._count, self._mean, self._spread = np.zeros(shape), np.zeros(shape), np.zeros(shape)
@@ -385,7 +385,7 @@ class UtileCoordinationLearners(TabularLearners):
         (optional) gives the state space that :meth:`coordinated_states` decodes states
         with; a learner built with a ``state_encoder`` needs the same again."""
         learner = super().load(path, coordinated=_uncoordinated, state_encoder=state_encoder)
-        learner._state_space = env.state_space if env is not None and learner.key == "state" else None
+        learner._state_space = _state_space(env) if env is not None and learner.key == "state" else None
         return learner
 
     def _restore(self, meta, arrays, coordinated, state_encoder=None, observation_encoders=None):
@@ -480,7 +480,7 @@ class CoordinatedStates:
             raise ValueError(f"{path}: not a {cls.__name__} archive of format {STATES_FORMAT_VERSION}")
         if keys.ndim != 2 or keys.dtype.kind not in "iu":
             raise ValueError(f"{path}: keys must be a 2-D integer array, got {keys.dtype} {keys.shape}")
-        return cls([tuple(k) for k in keys.tolist()], None if env is None else env.state_space, state_encoder)
+        return cls([tuple(k) for k in keys.tolist()], None if env is None else _state_space(env), state_encoder)
 
 
 def _uncoordinated(state):

@@ -205,8 +205,8 @@ GOOD_REWARDS = {"agent_0": 1.0, "agent_1": -1.0}
     ({"agent_0": 0, "agent_1": -1}, GOOD_REWARDS, ValueError, r"action of agent_1 out of range: -1"),
     ({"agent_0": 1.0, "agent_1": 0}, GOOD_REWARDS, TypeError, r"action of agent_0 must be an integer, got 1.0"),
     ({"agent_0": True, "agent_1": 0}, GOOD_REWARDS, TypeError, r"action of agent_0 must be an integer, got True"),
-    (GOOD_ACTIONS, {"agent_0": "a lot", "agent_1": 0.0}, ValueError, "could not convert"),
-    (GOOD_ACTIONS, {"agent_0": None, "agent_1": 0.0}, TypeError, "float"),
+    (GOOD_ACTIONS, {"agent_0": "a lot", "agent_1": 0.0}, ValueError, "reward of agent_0 must be a finite number, got .a lot."),
+    (GOOD_ACTIONS, {"agent_0": None, "agent_1": 0.0}, ValueError, "reward of agent_0 must be a finite number, got None"),
     ([1, 2], GOOD_REWARDS, TypeError, "actions must be a dict keyed by agent, got list"),
 ])
 @pytest.mark.parametrize("k,k_next", [(0, 2), (2, 0), (0, 0), (2, 2)])
@@ -294,3 +294,95 @@ def test_env_dropping_an_agent_mid_episode():
     learner = MDPLearners(env, seed=0)
     with pytest.raises(RuntimeError, match=r"to act in every step until the episode ends for all of them together; after 1 step\(s\) the env.s live agents are \[.agent_0.\]"):
         learner.learn(env, 1, backend="python")
+
+
+class EndingAlone(TableEnv):
+    """A TableEnv whose step 1 ends the episode for ``agent_0`` only (``how``: its
+    termination or its truncation), as PettingZoo envs with agents that leave early do."""
+
+    def __init__(self, how, **kwargs):
+        super().__init__(3, [2, 2], lambda s, a: ((s + 1) % 3, (1.0, 100.0), False), max_steps=6, **kwargs)
+        self._how = how
+
+    def step(self, actions):
+        observations, rewards, terminations, truncations, infos = super().step(actions)
+        if self._t == 1:
+            (terminations if self._how == "termination" else truncations)["agent_0"] = True
+            self.agents = ["agent_1"]
+        return observations, rewards, terminations, truncations, infos
+
+
+@pytest.mark.parametrize("how", ["termination", "truncation"])
+@pytest.mark.parametrize("cls", [IndependentLearners, MDPLearners])
+def test_an_agent_ending_alone_is_refused_not_learned_as_the_end(cls, how):
+    learner = cls(EndingAlone(how), seed=0)
+    with pytest.raises(RuntimeError, match=r"end for every agent of \['agent_0', 'agent_1'\] together; this step "
+                                           r"ended it for \['agent_0'\] only"):
+        learner.learn(EndingAlone(how), 1, backend="python")
+    # the step's update (rewards 1 and 100; it would not bootstrap agent_1's value) was not made
+    assert not learner._joint_q.any() and not learner._ind_q.any()
+
+
+@pytest.mark.parametrize("cls", [IndependentLearners, MDPLearners])
+@pytest.mark.parametrize("other", [
+    dict(n_actions=[2, 2]), dict(n_actions=[2, 3, 1]), dict(n_actions=[2, 3], action_starts=[1, 0])])
+def test_learn_and_evaluate_refuse_an_env_of_other_action_spaces(cls, other):
+    learner = cls(tiny_env(), seed=0)
+    snap = Snapshot(learner)
+    n_actions = other["n_actions"]
+    env = TableEnv(4, n_actions, lambda s, a: (s, (0.0,) * len(n_actions), False),
+                   action_starts=other.get("action_starts"))
+    match = "env's agents" if len(n_actions) != 2 else "env's action spaces"
+    with pytest.raises(ValueError, match=match):
+        learner.learn(env, 2, backend="python")
+    with pytest.raises(ValueError, match=match):
+        learner.evaluate(env, 2, backend="python")
+    assert env.resets == []
+    snap.assert_unchanged()
+
+
+@pytest.mark.parametrize("not_an_env", [None, "pursuit", 3])
+def test_learners_need_a_parallel_env(not_an_env, trained_learner):
+    with pytest.raises(TypeError, match="need a PettingZoo ParallelEnv"):
+        IndependentLearners(not_an_env)
+    snap = Snapshot(trained_learner)
+    for call in (trained_learner.learn, trained_learner.evaluate):
+        with pytest.raises(TypeError, match=f"got {type(not_an_env).__name__}"):
+            call(not_an_env, 1)
+    snap.assert_unchanged()
+
+
+@pytest.mark.parametrize("rewards, global_reward, terminated, error, match", [
+    ({"agent_0": math.nan, "agent_1": 0.0}, None, False, ValueError, "reward of agent_0 must be a finite number"),
+    ({"agent_0": 0.0, "agent_1": math.inf}, None, False, ValueError, "reward of agent_1 must be a finite number"),
+    ({"agent_0": 0.0, "agent_1": 10**400}, None, False, ValueError, "reward of agent_1 must be a finite number"),
+    ({"agent_0": True, "agent_1": 0.0}, None, False, ValueError, "reward of agent_0 must be a finite number"),
+    ({"agent_0": 0.0, "agent_1": 0.0}, math.inf, False, ValueError, "global_reward must be a finite number"),
+    ({"agent_0": 0.0, "agent_1": 0.0}, None, "no", TypeError, "terminated must be True or False, got 'no'"),
+    ({"agent_0": 0.0, "agent_1": 0.0}, None, 1, TypeError, "terminated must be True or False"),
+])
+def test_update_with_non_finite_numbers_or_a_non_bool_flag_changes_nothing(trained_learner, rewards, global_reward,
+                                                                             terminated, error, match):
+    snap = Snapshot(trained_learner)
+    with pytest.raises(error, match=match):
+        trained_learner.update(obs(trained_learner, 2), S(2), {"agent_0": 0, "agent_1": 0}, rewards,
+                               obs(trained_learner, 0), S(0), terminated=terminated, global_reward=global_reward)
+    snap.assert_unchanged()
+
+
+@pytest.mark.parametrize("name", ["alpha", "initial_q", "temperature"])
+def test_integers_beyond_a_float_are_rejected_by_name(name):
+    with pytest.raises(ValueError, match=f"{name} must be in"):
+        IndependentLearners(tiny_env(), **{name: 10**400})
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    (dict(key="own_observation", observation_encoders=[tuple]), TypeError, "observation_encoders must be a list of 2"),
+    (dict(key="own_observation", observation_encoders=[tuple, 5]), TypeError, "2 callables, one per agent"),
+    (dict(key="own_observation", state_encoder=tuple), ValueError, "pass observation_encoders, not state_encoder"),
+    (dict(key="state", observation_encoders=[tuple, tuple]), ValueError, 'observation_encoders apply with key="own_obs'),
+    (dict(state_encoder=5), TypeError, "state_encoder must be a callable, got 5"),
+])
+def test_encoders_are_checked_at_construction(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        IndependentLearners(tiny_env(), **kwargs)

@@ -337,3 +337,61 @@ def test_greedy_ties_are_saved_and_old_archives_break_ties_at_random(tmp_path):
     old = rewrite(tmp_path / "first.npz", tmp_path / "old.npz",
                   change_meta=lambda m: m["hyperparameters"].pop("greedy_ties"))
     assert MDPLearners.load(old).greedy_ties == "random"
+
+
+# -- archives whose contents the kernels would trust --
+
+@pytest.mark.parametrize("name, value, match", [
+    ("alpha", float("nan"), "alpha must be a number"), ("alpha", -1.0, r"alpha must be in \(0.0, 1.0\]"),
+    ("alpha", "0.3", "alpha must be a number"), ("gamma", 5.0, "gamma must be in"),
+    ("temperature", 0.0, "temperature must be in"), ("temperature", -1.0, "temperature must be in"),
+    ("epsilon", 7.0, "epsilon must be in"), ("exploration", "softmax", "exploration must be one of"),
+    ("shares", "nope", "shares must be one of"), ("greedy_ties", ["first"], "greedy_ties must be one of"),
+])
+def test_hyperparameters_of_an_archive_are_checked(saved, tmp_path, name, value, match):
+    bad = rewrite(saved, tmp_path / "h.npz", change_meta=lambda m: m["hyperparameters"].update({name: value}))
+    with pytest.raises(ValueError, match=f"inconsistent learner archive.*{match}"):
+        SparseTabularLearners.load(bad)
+
+
+def test_rows_of_an_archive_are_checked(tmp_path):
+    env = walk_env()
+    learner = GROWING["sparse"](env, seed=3)
+    learner.learn(env, 10, backend="python")
+    learner.save(tmp_path / "a.npz")
+
+    def move(index, by):
+        def change(meta):
+            coordinated = [c for c, _ in meta["state_situations"]]
+            k = coordinated.index(index == "joint")  # the first state of that kind
+            meta["state_situations"][k][1] += by
+        return change
+
+    for kind in ("joint", "individual"):
+        for by, what in ((1000, "beyond the table"), (1, "two states on one row")):
+            bad = rewrite(tmp_path / "a.npz", tmp_path / "r.npz", change_meta=move(kind, by))
+            with pytest.raises(ValueError, match=f"the stored {kind} rows are not 0 .. "):
+                SparseTabularLearners.load(bad, coordinated=predicate)
+
+
+def test_exact_state_index_of_an_archive_is_checked(saved, tmp_path):
+    def beyond(arrays):
+        index_row = arrays["index_row"].copy()
+        index_row[0] += 10**6  # an individual or joint row past its table
+        arrays["index_row"] = index_row
+
+    def flipped(arrays):
+        arrays["index_coordinated"] = ~arrays["index_coordinated"].astype(bool)
+
+    for change in (beyond, flipped, lambda a: a.update(index_row=a["index_row"][:-1])):
+        bad = rewrite(saved, tmp_path / "i.npz", change_arrays=change)
+        with pytest.raises(ValueError, match="the exact state index does not hold each stored state's row once"):
+            SparseTabularLearners.load(bad)
+
+
+@pytest.mark.parametrize("cls", [IndependentLearners, MDPLearners])
+def test_fixed_predicate_learners_take_no_predicate_on_load(cls, tmp_path):
+    env = walk_env()
+    cls(env, seed=0).save(tmp_path / "f.npz")
+    with pytest.raises(TypeError, match=f"{cls.__name__} coordinate .* by definition; load.. takes no coordinated="):
+        cls.load(tmp_path / "f.npz", coordinated=lambda state: True)
