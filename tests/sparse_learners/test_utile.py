@@ -258,3 +258,25 @@ def test_observation_keys_learn_the_same_set_and_serve_sparse_learners():
     sparse = SparseTabularLearners(env, key="observations", coordinated=learner.coordinated_states())
     for k in range(16):
         assert ("joint" in sparse.values(obs(sparse, k))) == ((k,) in by_state.coordinated_states().keys())
+
+
+def test_a_wrapper_that_hides_the_state_space_serves_as_the_env_does():
+    """Like the other learners, the utile learner and CoordinatedStates read ``state_space``
+    through ``env.unwrapped`` when a wrapper does not forward it."""
+    from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+    class Hiding(BaseParallelWrapper):
+        def __getattr__(self, name):  # forwards everything but the state space
+            if name == "state_space":
+                raise AttributeError(name)
+            return getattr(self.env, name)
+
+    env = walk_env()
+    wrapped = Hiding(env)
+    assert getattr(wrapped, "state_space", None) is None and wrapped.unwrapped.state_space is not None
+    learner = UtileCoordinationLearners(wrapped, **LEARNED)
+    learner.learn(wrapped, 400)
+    reference = UtileCoordinationLearners(env, **LEARNED)
+    reference.learn(env, 400)
+    assert learner.coordinated_states().keys() == reference.coordinated_states().keys()
+    assert [s.tolist() for s in learner.coordinated_states()] == [s.tolist() for s in reference.coordinated_states()]
