@@ -7,7 +7,7 @@ its own. Each active group ``k`` (a *rule*) holds values ``rho_k(c, a_k)`` over 
 actions in a table keyed by its *context* ``c = context(s, k)`` (default: the global
 state). The global value is the sum of the active rules, each agent's value its share of
 the rules it belongs to, and each rule learns from the temporal differences of its agents
-(the update, in formulas, is in ``docs/learners.md``, "Coordination graphs").
+(the update, in formulas: ``docs/learners.md``, "The update, as implemented").
 
 Three pieces are kept apart: the representation (the rule tables, here), the maximiser
 (:mod:`sparse_learners.graphs`: enumeration, variable elimination, max-plus), and the
@@ -16,7 +16,7 @@ exploration (Boltzmann or epsilon-greedy over a connected component's joint acti
 With two agents, one pair rule where a predicate holds and single rules elsewhere, this
 is :class:`~sparse_learners.SparseTabularLearners` (Eq. 3-6) bit for bit; the empty graph
 is :class:`~sparse_learners.IndependentLearners`, the complete one
-:class:`~sparse_learners.MDPLearners` (tests/sparse_learners/test_coordination_graph.py).
+:class:`~sparse_learners.MDPLearners` (tests/sparse_learners/test_graphs_learners.py).
 """
 
 import json
@@ -27,7 +27,8 @@ import numpy as np
 from numba.core.errors import NumbaError
 
 from sparse_learners import engine, graphs, kernels
-from sparse_learners.learners import _EXPLORATION, TabularLearners, _as_key, _checked_key, shared_key_encoder, step_env
+from sparse_learners.learners import (_EXPLORATION, TabularLearners, _as_key, _checked_flag, _checked_key,
+                                      shared_key_encoder, step_env)
 
 MAXIMISERS = ("auto", "exact", "max_plus")
 
@@ -43,11 +44,12 @@ class CoordinationGraphLearners(TabularLearners):
         context: where a rule's values are kept. ``None`` (default): the global state, one
             row per state a rule is active in (with the env's exact state protocol every
             state is enumerated at construction, as for the other learners). A callable
-            ``context(state, group) -> key`` (``group`` a tuple of agent indices, a key any
-            hashable): rows added as keys are met. Or an *exact context* object with
-            ``groups`` (every group ``coordination`` may return), ``count(group)`` (its
-            number of contexts) and ``index(state, group)`` (in ``0 .. count - 1``): tables
-            allocated at construction for those groups and every single agent.
+            ``context(state, group) -> key`` (``group`` a tuple of agent indices; a key an
+            int, float, string or tuple of them, numpy scalars taken as Python's, so that
+            :meth:`save` can write it): rows added as keys are met. Or an *exact context*
+            object with ``groups`` (every group ``coordination`` may return), ``count(group)``
+            (its number of contexts) and ``index(state, group)`` (in ``0 .. count - 1``):
+            tables allocated at construction for those groups and every single agent.
         key: what ``coordination`` and ``context`` are given as "the state", and what the
             default context is: ``"state"`` (``env.state()``; the default when the env has a
             state space) or ``"observations"`` (the tuple of the agents' observations).
@@ -80,7 +82,7 @@ class CoordinationGraphLearners(TabularLearners):
         self.coordination, self.context = coordination, context
         self.maximiser, self.enumeration_limit = maximiser, int(enumeration_limit)
         self.max_plus_iterations = int(max_plus_iterations)
-        self._exact_contexts = context is not None and not callable(context)
+        self._context_kind = _context_kind(context)
         if self._exact_contexts and not all(hasattr(context, a) for a in ("groups", "count", "index")):
             raise TypeError("context must be None, a callable context(state, group) or an exact context object"
                             f" with groups, count(group) and index(state, group); got {context!r}")
@@ -91,13 +93,8 @@ class CoordinationGraphLearners(TabularLearners):
         self._situations = {}  # state key -> situation (see _situation_of)
         self._groups, self._group_index, self._shapes = [], {}, []
         self._tables, self._weights, self._n_rows, self._keys = [], [], [], []
-        for i in range(len(self.agents)):
-            self._add_group((i,))
-        if self._exact_contexts:
-            for group in context.groups:
-                group = self._normalised(group, "the context's groups", smallest=1)
-                if group not in self._group_index:
-                    self._add_group(group)
+        for group in self._exact_groups() if self._exact_contexts else [(i,) for i in range(len(self.agents))]:
+            self._add_group(group)
         self._exact, self._known_states = False, None
         base = env.unwrapped
         if context is None and self.key == "state" and hasattr(base, "n_states") and hasattr(base, "state_from_index"):
@@ -107,6 +104,34 @@ class CoordinationGraphLearners(TabularLearners):
         self._known_states = set(self._situations) if self._exact else None
 
     # -- representation --
+    @property
+    def _exact_contexts(self):
+        """Whether the context is an exact context object (tables allocated at construction)."""
+        return self._context_kind == "exact"
+
+    def _exact_groups(self):
+        """The groups an exact context has tables for: every single agent, then its
+        ``groups`` normalised, each once, in order."""
+        groups = [(i,) for i in range(len(self.agents))]
+        for group in self.context.groups:
+            group = self._normalised(group, "the context's groups", smallest=1)
+            if group not in groups:
+                groups.append(group)
+        return groups
+
+    def _context_mismatch(self):
+        """Why the tables are not those of the exact context ``self.context`` (its groups,
+        each group's ``count`` rows), or None. A learner loaded or given another context
+        would index rows its tables do not have."""
+        groups, n = self._exact_groups(), len(self.agents)
+        if groups != self._groups:
+            return f"the context's groups are {groups[n:]}, the tables' {self._groups[n:]}"
+        for g, group in enumerate(groups):
+            count = int(self.context.count(group))
+            if count != self._n_rows[g]:
+                return f"group {group} has a table of {self._n_rows[g]} rows, the context counts {count} for it"
+        return None
+
     def _add_group(self, group):
         """A table for ``group`` (rows: its contexts; columns: its joint actions, row-major)
         and its weights twin."""
@@ -153,19 +178,34 @@ class CoordinationGraphLearners(TabularLearners):
             raise ValueError(f"{where}: a group needs at least {smallest} distinct agents, got {group!r}")
         return normal
 
-    def _row(self, g, state, key):
-        """The row of rule ``g`` in ``state`` (whose key is ``key``), added if new."""
-        group = self._groups[g]
+    def _context(self, state, key, group):
+        """``group``'s context in ``state`` (whose key is ``key``): its row with an exact
+        context, else the key of its row (checked; nothing is added)."""
+        if self.context is None:
+            return key
+        try:
+            context = self.context.index(state, group) if self._exact_contexts else self.context(state, group)
+        except Exception as error:
+            raise RuntimeError(f"the context raised on state {state!r}, group {group}: {error!r}") from error
         if self._exact_contexts:
-            row = self.context.index(state, group)
-            if isinstance(row, bool) or not isinstance(row, Integral) or not 0 <= row < self._n_rows[g]:
-                raise ValueError(f"context index of group {group} in state {state!r} is {row!r}, not in"
-                                 f" 0 .. {self._n_rows[g] - 1}")
-            return int(row)
-        context_key = key if self.context is None else self.context(state, group)
-        row = self._keys[g].get(context_key)
+            rows = self._n_rows[self._group_index[group]]
+            if isinstance(context, bool) or not isinstance(context, Integral) or not 0 <= context < rows:
+                raise ValueError(f"context index of group {group} in state {state!r} is {context!r}, not in"
+                                 f" 0 .. {rows - 1}")
+            return int(context)
+        normal = _normal_key(context)
+        if normal is None:
+            raise TypeError(f"the context returned {context!r} on state {state!r}, group {group}: a key must be an"
+                            " int, float, string or tuple of them (save writes the keys)")
+        return normal
+
+    def _row(self, g, context):
+        """Rule ``g``'s row for ``context`` (from :meth:`_context`), added if new."""
+        if self._exact_contexts:
+            return context
+        row = self._keys[g].get(context)
         if row is None:
-            row = self._keys[g][context_key] = self._n_rows[g]
+            row = self._keys[g][context] = self._n_rows[g]
             self._n_rows[g] += 1
             table = self._tables[g]
             if row >= len(table):  # grow by doubling
@@ -175,16 +215,28 @@ class CoordinationGraphLearners(TabularLearners):
         return row
 
     def _situation_of(self, state):
-        """The active rules of ``state`` and its components (computed once per state).
+        """The situation of ``state`` (see :meth:`_situations_of`)."""
+        return self._situations_of([state])[0]
+
+    def _situations_of(self, states):
+        """The active rules of each of ``states`` and their components (computed once per
+        state). Every state's groups and contexts are found before any table or row is
+        added, so a call that raises on one of them changes nothing.
 
         A situation is ``(rules, components)``: ``rules`` a tuple of ``(g, row)`` (the
         coordination groups in the order returned, then the single agents in no group),
         ``components`` a tuple of ``(agents, rule positions)``, the positions in the canonical
         order (by highest agent, then lowest)."""
+        plans = [self._plan(state) for state in states]
+        return [self._settled(*plan) for plan in plans]
+
+    def _plan(self, state):
+        """``(key, groups, contexts)`` of ``state``: its key, its groups (see
+        :meth:`_situations_of`) and their contexts (:meth:`_context`); groups and contexts
+        None if its situation is known. Adds nothing."""
         key = self._encode_state(state)
-        found = self._situations.get(key)
-        if found is not None:
-            return found
+        if key in self._situations:
+            return key, None, None
         if self._known_states is not None and key not in self._known_states:
             raise ValueError(f"state {state!r} is not one of the env's n_states enumerated states")
         try:
@@ -197,12 +249,22 @@ class CoordinationGraphLearners(TabularLearners):
             raise ValueError(f"{where} returned a group twice: {answer!r}")
         covered = {i for group in groups for i in group}
         groups += [(i,) for i in range(len(self.agents)) if i not in covered]
+        if self._exact_contexts:
+            for group in groups:
+                if group not in self._group_index:
+                    raise ValueError(f"{where} returned {group}, which is not one of the context's groups")
+        return key, groups, [self._context(state, key, group) for group in groups]
+
+    def _settled(self, key, groups, contexts):
+        """The situation of a :meth:`_plan`, its tables and rows added if new."""
+        found = self._situations.get(key)
+        if found is not None:  # known, or planned twice in one call
+            return found
         for group in groups:
             if group not in self._group_index:
-                if self._exact_contexts:
-                    raise ValueError(f"{where} returned {group}, which is not one of the context's groups")
                 self._add_group(group)
-        rules = tuple((self._group_index[group], self._row(self._group_index[group], state, key)) for group in groups)
+        rules = tuple((self._group_index[group], self._row(self._group_index[group], context))
+                      for group, context in zip(groups, contexts))
         # A component's rules in the canonical order, by highest agent then lowest (the order
         # a joint value sums them in; the compiled engine builds joint values level by level in it).
         components = tuple(
@@ -261,9 +323,11 @@ class CoordinationGraphLearners(TabularLearners):
             for i in agents:
                 actions_out[i] = chosen[i]
 
-    def act(self, observations, state, *, explore=False):
+    def act(self, observations, state=None, *, explore=False):
         """Actions ``{agent: action}`` in ``state``: each connected component of its graph
-        greedy (``maximiser``; ties as ``greedy_ties``) or, with ``explore``, exploring."""
+        greedy (``maximiser``; ties as ``greedy_ties``) or, with ``explore``, exploring.
+        ``state``: the env's ``state()``, needed only with ``key="state"`` (with
+        ``"observations"`` coordination and context get the observations)."""
         self._check_agents(observations)
         situation = self._situation_of(self._subject(observations, state))
         actions = np.empty(len(self.agents), dtype=np.int64)
@@ -271,9 +335,10 @@ class CoordinationGraphLearners(TabularLearners):
         self._select(situation, self._rng.random(len(self.agents)), mode, actions)
         return self._action_dict(actions)
 
-    def values(self, observations, state):
-        """The active rules' values in ``state`` (copies): ``{group: array}``, a group a
-        tuple of agent names, its array of shape ``(|A_i| for i in group)``."""
+    def values(self, observations, state=None):
+        """The active rules' values in ``state`` (copies; ``state`` as in :meth:`act`):
+        ``{group: array}``, a group a tuple of agent names, its array of shape
+        ``(|A_i| for i in group)``."""
         self._check_agents(observations)
         rules, _ = self._situation_of(self._subject(observations, state))
         return {tuple(self.agents[i] for i in group): table.copy()
@@ -288,9 +353,13 @@ class CoordinationGraphLearners(TabularLearners):
         transition does not bootstrap (and ``next_state`` is not looked up)."""
         action_array, reward_array, global_reward = self._checked_transition(observations, actions, rewards,
                                                                              next_observations, global_reward)
-        situation = self._situation_of(self._subject(observations, state))
-        next_situation = None if terminated else self._situation_of(self._subject(next_observations, next_state))
-        self._learn(situation, action_array, reward_array, global_reward, next_situation)
+        terminated = _checked_flag("terminated", terminated)
+        subjects = [self._subject(observations, state)]
+        if not terminated:
+            subjects.append(self._subject(next_observations, next_state))
+        # Both looked up together, so a transition that raises adds no row; None: terminal.
+        situations = self._situations_of(subjects) + [None]
+        self._learn(situations[0], action_array, reward_array, global_reward, situations[1])
 
     def _greedy_next(self, situation):
         """``a*`` of a next state: every component greedy, ties to the first maximiser (so
@@ -429,6 +498,9 @@ class CoordinationGraphLearners(TabularLearners):
             return None, "the env's compiled model has no compiled twin of this coordination and context"
         if list(model.n_actions) != list(self.n_actions):
             return None, "the env's compiled model does not match this learner's agents"
+        mismatch = self._context_mismatch()  # the engine would index rows the tables do not have
+        if mismatch is not None:
+            return None, mismatch
         pairs = [tuple(int(i) for i in pair) for pair in graph.pairs]
         missing = [pair for pair in pairs if pair not in self._group_index]
         if missing:
@@ -552,7 +624,7 @@ class CoordinationGraphLearners(TabularLearners):
         meta = self._common_meta()
         meta.update({
             "maximiser": self.maximiser, "enumeration_limit": self.enumeration_limit,
-            "max_plus_iterations": self.max_plus_iterations, "exact_contexts": self._exact_contexts, "key": self.key,
+            "max_plus_iterations": self.max_plus_iterations, "context": self._context_kind, "key": self.key,
             "groups": [list(g) for g in self._groups],
             "keys": [[[_json_key(k), r] for k, r in keys.items()] for keys in self._keys],
             "n_rows": self._n_rows,
@@ -568,20 +640,24 @@ class CoordinationGraphLearners(TabularLearners):
     def load(cls, path, *, coordination, context=None, state_encoder=None):
         """Read a learner written by :meth:`save`, with the same ``coordination`` and
         ``context`` (and ``state_encoder``, if one was used) as it was built with; raises
-        ``ValueError`` on a corrupt, foreign or mismatched file."""
+        ``ValueError`` on a corrupt, foreign or mismatched file (also a context of another
+        kind, or an exact context whose groups or counts are not the tables')."""
         meta, arrays = cls._read_archive(path)
         if meta.get("custom_keys") and state_encoder is None:
             raise ValueError(f"{path}: saved with a custom state_encoder; pass the same to load()")
         learner = cls.__new__(cls)
+        given = _context_kind(context)
         try:
             learner._restore_common(meta)
             learner.coordination, learner.context = coordination, context
             learner.maximiser, learner.enumeration_limit = meta["maximiser"], int(meta["enumeration_limit"])
             learner.max_plus_iterations = int(meta["max_plus_iterations"])
-            learner._exact_contexts = bool(meta["exact_contexts"])
+            # Archives from before the kind was saved tell only whether it was exact.
+            kinds = [meta["context"]] if "context" in meta else (["exact"] if meta["exact_contexts"] else
+                                                                ["key", "callable"])
+            saved = " or ".join(_CONTEXT_KINDS[kind] for kind in kinds)
+            learner._context_kind = given
             learner.key = meta["key"]
-            if learner._exact_contexts != (context is not None and not callable(context)):
-                raise ValueError("the archive's kind of context differs from the context given")
             learner._encode_state = state_encoder or _as_key
             learner._observation_keys = False
             learner._situations = {}
@@ -599,7 +675,36 @@ class CoordinationGraphLearners(TabularLearners):
             learner._weights = [learner._weights_of(table) for table in learner._tables]
         except (KeyError, TypeError, ValueError, IndexError) as error:
             raise ValueError(f"{path}: inconsistent learner archive ({error!r})") from error
+        if given not in kinds:
+            raise ValueError(f"{path}: saved with {saved}, but load() was given {_CONTEXT_KINDS[given]}; pass the"
+                             " context the learner was built with")
+        mismatch = learner._context_mismatch() if learner._exact_contexts else None
+        if mismatch is not None:
+            raise ValueError(f"{path}: {mismatch}; pass the context the learner was built with")
         return learner
+
+
+_CONTEXT_KINDS = {"key": "context=None (rows keyed by the learner's key)", "callable": "a callable context",
+                  "exact": "an exact context object"}
+
+
+def _context_kind(context):
+    """What kind of context ``context`` is: a key of :data:`_CONTEXT_KINDS`."""
+    if context is None:
+        return "key"
+    return "callable" if callable(context) else "exact"
+
+
+def _normal_key(key):
+    """A callable context's key as :meth:`CoordinationGraphLearners.save` writes and
+    ``load`` reads it back (numpy scalars as Python's), or None if it is not an int, float,
+    string or tuple of them."""
+    if isinstance(key, np.generic):
+        key = key.item()
+    if isinstance(key, tuple):
+        parts = tuple(_normal_key(k) for k in key)
+        return None if any(part is None for part in parts) else parts
+    return key if isinstance(key, (int, float, str)) else None
 
 
 def _json_key(key):
