@@ -66,6 +66,13 @@ def _method_list(known):
     return methods_of
 
 
+def _directory(text):
+    """An argparse type: a directory path, not empty (``Path("")`` is the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a directory, got an empty path")
+    return Path(text)
+
+
 def _value_list(convert, kind):
     """An argparse type: comma-separated values, each ``convert(value)`` (``kind`` names them)."""
 
@@ -166,7 +173,7 @@ def _parser():
                type=_methods, metavar="M,...")
         option("--seed", "root seed of the starts and of every run", defaults.seed, type=int, metavar="N")
         option("--out", "results directory; a rerun with the same arguments resumes it",
-               Path("results" if name == "reproduce" else "results/sensitivity"), type=Path, metavar="DIR")
+               Path("results" if name == "reproduce" else "results/sensitivity"), type=_directory, metavar="DIR")
         option("--workers", "local worker threads", None, "all cores", type=_positive, metavar="N")
         option("--backend", "run the runs in local threads or as Ray tasks", "local", choices=("local", "ray"))
         option("--ray-address", "Ray cluster address", None, "start a local Ray", metavar="ADDRESS")
@@ -224,7 +231,7 @@ def _scaling_parser(commands):
            defaults.enumeration_limit, type=_positive, metavar="N")
     option("--seed", "root seed of the starts and of every run", defaults.seed, type=int, metavar="N")
     option("--out", "results directory; a rerun with the same arguments resumes it", Path("results/scaling"),
-           type=Path, metavar="DIR")
+           type=_directory, metavar="DIR")
     option("--workers", "local worker threads", None, "all cores", type=_positive, metavar="N")
     option("--backend", "run the runs in local threads or as Ray tasks", "local", choices=("local", "ray"))
     option("--ray-address", "Ray cluster address", None, "start a local Ray", metavar="ADDRESS")
@@ -292,11 +299,13 @@ def sensitivity_variants(args):
     base = _protocol(args)
     variants = {"default": base}
     for field, option in CHOICES.items():
+        listed = set()
         for value in getattr(args, field) or ():  # None: not varied
             variant = _protocol(args, **{field: value})
             name = f"{field}={shown(value)}"
-            if name in variants:
+            if name in listed:
                 raise BenchError(f"{option} lists {shown(value)} twice (or values that print alike)")
+            listed.add(name)
             if variant != base:
                 variants[name] = variant
     return variants
@@ -322,6 +331,8 @@ def main(argv=None):
     try:
         args = _parser().parse_args(argv)
         # Every argument is checked before anything starts or is written.
+        if args.ray_address is not None and args.backend != "ray":
+            raise BenchError("--ray-address is the Ray cluster of --backend ray; add --backend ray")
         if args.command == "scaling":
             protocol = _scaling_protocol(args)
             if args.backend == "ray":

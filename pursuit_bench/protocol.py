@@ -36,6 +36,8 @@ _METHOD_KEYS = {"IL": 1, "MDP": 2, "sparse": 3, "manual": 4, "optimal": 5, "util
 class Protocol:
     """Everything that determines the results; stored in ``summary.json`` and checked on resume."""
 
+    added_fields = ADDED_FIELDS  # not a field: what an older protocol.json implies (runner.check_out)
+
     episodes: int = 200_000
     """Training episodes per run."""
     runs: int = 10
@@ -91,6 +93,10 @@ class Protocol:
             raise ValueError(f"--utile-min-gain must be a finite number >= 0, got {self.utile_min_gain!r}")
         if self.episodes % self.eval_every:
             raise ValueError(f"--eval-every {self.eval_every} does not divide --episodes {self.episodes}")
+        max_cycles = self.make_env().max_cycles
+        if self.eval_cap > max_cycles:
+            raise ValueError(f"--eval-cap {self.eval_cap} exceeds the game's max_cycles {max_cycles} (the env would"
+                             " truncate evaluation episodes first)")
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown or not self.methods:
             raise ValueError(f"unknown method(s) {unknown or self.methods!r}; choose among {', '.join(METHODS)}")

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pursuit_bench import protocol as protocol_module
 
 
 _UMASK = os.umask(0)
@@ -43,7 +42,7 @@ def check_out(out, protocol):
     except (OSError, ValueError):  # ValueError: json.JSONDecodeError, UnicodeDecodeError
         existing = None
     if isinstance(existing, dict):
-        added = {k: v for k, v in protocol_module.ADDED_FIELDS.items() if k in wanted}
+        added = {k: v for k, v in protocol.added_fields.items() if k in wanted}
         existing = {**added, **existing}  # a protocol.json older than a field
     if existing != wanted:
         differing = sorted(k for k in wanted if existing.get(k) != wanted[k]) if isinstance(existing, dict) else []
@@ -59,8 +58,8 @@ def prepare_out(out, protocol):
     check_out(out, protocol)
     try:
         (out / "runs").mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-", delete=True)
-        probe.close()
+        for directory in (out, out / "runs"):  # protocol.json and the reports, the runs
+            tempfile.NamedTemporaryFile(dir=directory, prefix=".write-test-", delete=True).close()
     except OSError as error:
         raise BenchError(f"--out {out}: not writable ({error.strerror or error})") from None
     stored = out / "protocol.json"
@@ -120,35 +119,59 @@ def run_all(protocol, out, *, workers=None, backend="local", ray_address=None, q
     results = {task: load_run(runs_dir, *task) for task in tasks}
     todo = [task for task in tasks if results[task] is None]
     progress = _progress(len(tasks), len(tasks) - len(todo), quiet)
+
+    def keep(result):
+        save_run(runs_dir, result)
+        results[(result["method"], result["run"])] = result
+        progress.update(1)
+
     try:
-        for result in _execute(protocol, todo, workers, backend, ray_address):
-            save_run(runs_dir, result)
-            results[(result["method"], result["run"])] = result
-            progress.update(1)
+        _execute(protocol, todo, workers, backend, ray_address, keep)
     finally:
         progress.close()
     return [results[task] for task in tasks]
 
 
-def _execute(protocol, todo, workers, backend, ray_address):
-    """Yield finished runs as they complete."""
+def _execute(protocol, todo, workers, backend, ray_address, keep):
+    """Run the tasks ``todo``, passing each finished run to ``keep`` as it completes.
+
+    Ctrl-C (KeyboardInterrupt) drops the runs not started and keeps those in progress
+    when they finish, then propagates; a second Ctrl-C while they finish stops the process
+    at once without them (the worker threads cannot be interrupted, and would hold its exit).
+    """
     if not todo:
         return
     if backend == "ray":
-        yield from _execute_ray(protocol, todo, ray_address)
+        for result in _execute_ray(protocol, todo, ray_address):
+            keep(result)
         return
     workers = workers or os.cpu_count() or 1
     # Threads, not processes: the compiled engine releases the GIL, and one process
     # compiles it once instead of once per worker.
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_run_task, protocol, m, r) for m, r in todo]
+    pool = ThreadPoolExecutor(max_workers=workers)
+    futures = set()  # submitted and not yet kept
+    try:
+        for method, run in todo:
+            futures.add(pool.submit(_run_task, protocol, method, run))
+        for future in as_completed(set(futures)):
+            keep(future.result())
+            futures.discard(future)
+    except KeyboardInterrupt:
+        running = {future for future in futures if not future.cancel()}  # in progress, or done and not kept
+        if running:
+            print(f"pursuit-bench: interrupted; keeping the {len(running)} run(s) in progress when they finish"
+                  " (Ctrl-C again to stop now without them)", file=sys.stderr)
         try:
-            for future in as_completed(futures):
-                yield future.result()
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+            for future in as_completed(running):
+                if future.exception() is None:  # a run that failed (or was itself interrupted) has nothing to keep
+                    keep(future.result())
+        except KeyboardInterrupt:
+            print("pursuit-bench: stopped; the runs in progress are lost, finished runs are kept, rerun to resume",
+                  file=sys.stderr)
+            os._exit(130)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)  # an error: the runs not started are dropped
 
 
 def _run_task(protocol, method, run):

@@ -46,6 +46,10 @@ def mdp_values(n, grid_size=10):
 class ScalingProtocol:
     """Everything that determines the scaling study's results; stored in ``protocol.json``."""
 
+    # Not a field: what a protocol.json older than a field implies (runner.check_out); before
+    # --enumeration-limit, CG ran at the learner's default.
+    added_fields = {"enumeration_limit": graphs.ENUMERATION_LIMIT}
+
     n_predators: tuple = DEFAULT_N
     """Numbers of predators to study (each >= 2)."""
     episodes: int = 20_000
@@ -86,6 +90,11 @@ class ScalingProtocol:
             raise ValueError(f"--n-predators must list integers >= 2, got {self.n_predators!r}")
         if len(set(self.n_predators)) != len(self.n_predators):
             raise ValueError(f"--n-predators lists a number twice: {self.n_predators!r}")
+        for n in self.n_predators:
+            try:
+                PredatorPreyEnv(n_predators=n)  # the game's own limit (the cells it has)
+            except ValueError as error:
+                raise ValueError(f"--n-predators {n}: {error}") from None
         if self.episodes % self.eval_every:
             raise ValueError(f"--eval-every {self.eval_every} does not divide --episodes {self.episodes}")
         if self.eval_cap > self.max_cycles:
@@ -312,7 +321,8 @@ def scaling_png(summary):
     for axes in (left, right):
         axes.set_xticks(p["n_predators"])
         axes.grid(alpha=0.3)
-        axes.legend(fontsize=8)
+        if axes.get_legend_handles_labels()[0]:  # a panel may have no line (manual alone has no values)
+            axes.legend(fontsize=8)
     return png_bytes(figure)
 
 

@@ -2,6 +2,8 @@
 
 import json
 import shutil
+import signal
+import threading
 import time
 
 import pytest
@@ -99,6 +101,38 @@ def test_interruption_keeps_the_finished_run_and_a_rerun_completes(baseline_dir,
     for name in REPORT_FILES[1:]:
         assert (out / name).is_file()
     assert (out / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()
+
+
+def test_ctrl_c_keeps_the_runs_in_progress_and_starts_no_other(baseline_dir, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "out"
+    real = protocol_module.run
+    started = []
+    both_running, interrupt_seen = threading.Barrier(2), threading.Event()
+
+    def interrupted_while_two_run(protocol, method, run_index):
+        started.append((method, run_index))
+        both_running.wait(timeout=60)
+        if (method, run_index) == ("IL", 0):  # Ctrl-C, delivered to the main thread as the terminal does
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+        interrupt_seen.wait(timeout=60)  # both still running when the main thread takes the interrupt
+        time.sleep(0.2)
+        return real(protocol, method, run_index)
+
+    def default_handler_noting_it(signum, frame):
+        interrupt_seen.set()
+        signal.default_int_handler(signum, frame)  # raises KeyboardInterrupt
+
+    monkeypatch.setattr(protocol_module, "run", interrupted_while_two_run)
+    previous = signal.signal(signal.SIGINT, default_handler_noting_it)
+    try:
+        assert bench("reproduce", *SMALL, "--workers", "2", "--out", out) == 130
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert "keeping the 2 run(s) in progress when they finish" in capsys.readouterr().err
+    assert sorted(started) == [("IL", 0), ("IL", 1)]  # the queued runs were dropped
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["IL-0.npz", "IL-1.npz"]
+    for name in ("IL-0.npz", "IL-1.npz"):
+        assert same_run_arrays(load_npz(out / "runs" / name), load_npz(baseline_dir / "runs" / name))
 
 
 @pytest.mark.parametrize(

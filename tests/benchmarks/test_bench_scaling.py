@@ -72,6 +72,19 @@ def test_rerun_resumes_and_recomputes_only_the_missing_run(tiny_dir, tmp_path, c
     assert _rows_without_times(copy) == _rows_without_times(tiny_dir)
 
 
+def test_a_protocol_json_from_before_the_enumeration_limit_resumes_at_its_default(tiny_dir, tmp_path, calls):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny_dir, copy)
+    stored = json.loads((copy / "protocol.json").read_text())
+    assert stored.pop("enumeration_limit") == 15_625  # the learner's default, which CG ran at before the option
+    (copy / "protocol.json").write_text(json.dumps(stored))
+    assert bench("scaling", *TINY, "--workers", "2", "--out", copy) == 0
+    assert calls == []
+    assert bench("scaling", *TINY, "--enumeration-limit", "625", "--out", copy) == 2  # another limit: refused
+
+
 def _rows_without_times(out):
     rows = json.loads((out / "scaling.json").read_text())["rows"]
     return [{k: v for k, v in row.items() if k != "mean_run_wall_time_s"} for row in rows]
@@ -98,11 +111,15 @@ def test_changed_arguments_are_refused_and_nothing_is_written(tiny_dir, tmp_path
     (("--episodes", "25", "--eval-every", "10"), "--eval-every"),
     (("--eval-cap", "100", "--max-cycles", "50"), "--eval-cap"),
     (("--enumeration-limit", "0"), "--enumeration-limit"),
+    (("--n-predators", "2,99"), "--n-predators 99: n_predators=99 is too many for a 10x10 grid"),  # the game's limit
+    (("--out", ""), "--out: expected a directory, got an empty path"),  # not the current directory
+    (("--ray-address", "127.0.0.1:1"), "--ray-address is the Ray cluster of --backend ray"),
 ])
-def test_bad_arguments_are_one_line_errors(argv, named, tmp_path, capsys):
-    assert bench("scaling", *argv, "--out", tmp_path / "out") == 2
+def test_bad_arguments_are_one_line_errors(argv, named, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert bench("scaling", "--out", tmp_path / "out", *argv) == 2  # argv's --out, if any, is the one used
     assert named in one_error_line(capsys.readouterr().err)
-    assert not (tmp_path / "out").exists()
+    assert list(tmp_path.iterdir()) == []
 
 
 def _run(method, n, finals, values):

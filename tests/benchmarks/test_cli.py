@@ -226,6 +226,9 @@ def test_figure3_png_is_a_valid_png(baseline_dir):
         (["--seed", "-1"], "--seed"),
         (["--backend", "dask"], "--backend"),
         (["--no-such-option"], "--no-such-option"),
+        # beyond the game's own truncation, every capped episode would count 100,000 steps, not the cap
+        (["--eval-cap", "200000"], "--eval-cap 200000 exceeds the game's max_cycles 100000"),
+        (["--ray-address", "127.0.0.1:1"], "--ray-address is the Ray cluster of --backend ray; add --backend ray"),
     ],
     ids=lambda v: " ".join(v) if isinstance(v, list) else None,
 )
@@ -240,12 +243,42 @@ def test_bad_input_is_one_error_line_exit_2_and_nothing_written(tmp_path, capsys
 
 @pytest.mark.parametrize("values, needle", [("0,x", "--initial-q"), ("0,inf", "--initial-q"), ("nan", "--initial-q"),
                                             ("5,5", "--initial-q lists 5 twice"),
+                                            ("0,0", "--initial-q lists 0 twice"),  # the default, twice
                                             ("0.1234561,0.1234562", "--initial-q lists 0.123456 twice")])
 def test_bad_initial_q_is_refused_before_anything_runs(tmp_path, capsys, values, needle):
     out = tmp_path / "out"
     assert bench("sensitivity", *SMALL, "--methods", "manual", "--initial-q", values, "--out", out) == 2
     assert needle in one_error_line(capsys.readouterr().err)
     assert not out.exists()
+
+
+def test_an_empty_out_is_not_the_current_directory(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for command in ("reproduce", "sensitivity"):
+        assert bench(command, *SMALL, "--methods", "manual", "--out", "") == 2
+        assert "--out: expected a directory, got an empty path" in one_error_line(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_unwritable_runs_directory_is_one_line_before_any_run(tmp_path, capsys, monkeypatch):
+    import tempfile
+
+    from pursuit_bench import protocol as protocol_module
+
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    real = tempfile.NamedTemporaryFile
+
+    def refusing_runs(*args, dir=None, **kwargs):  # as an immutable runs/ (chattr +i) refuses even root
+        if dir is not None and Path(dir) == out / "runs":
+            raise PermissionError(13, "Permission denied")
+        return real(*args, dir=dir, **kwargs)
+
+    monkeypatch.setattr(tempfile, "NamedTemporaryFile", refusing_runs)
+    monkeypatch.setattr(protocol_module, "run", lambda *a: pytest.fail("a run started"))
+    assert bench("reproduce", *SMALL, "--methods", "manual", "--out", out) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert f"--out {out}: not writable (Permission denied)" in line
 
 
 def test_no_command_is_an_error(capsys):
