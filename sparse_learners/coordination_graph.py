@@ -663,6 +663,11 @@ class CoordinationGraphLearners(TabularLearners):
             learner._situations = {}
             learner._known_states = {_from_json_key(k) for k in meta["state_keys"]} if learner._exact else None
             learner._groups = [tuple(int(i) for i in g) for g in meta["groups"]]
+            n = len(learner.agents)
+            if learner._groups[:n] != [(i,) for i in range(n)] or len(set(learner._groups)) != len(learner._groups) or any(
+                    list(g) != sorted(set(g)) or not 0 <= g[0] <= g[-1] < n for g in learner._groups):
+                raise ValueError("the stored groups are not every single agent, then distinct sorted groups of "
+                                 f"agents in 0 .. {n - 1}")
             learner._group_index = {g: k for k, g in enumerate(learner._groups)}
             learner._shapes = [tuple(int(learner.n_actions[i]) for i in g) for g in learner._groups]
             learner._n_rows = [int(n) for n in meta["n_rows"]]
@@ -698,12 +703,14 @@ def _context_kind(context):
 def _normal_key(key):
     """A callable context's key as :meth:`CoordinationGraphLearners.save` writes and
     ``load`` reads it back (numpy scalars as Python's), or None if it is not an int, float,
-    string or tuple of them."""
+    string or tuple of them (a NaN is not: it equals no key, itself included)."""
     if isinstance(key, np.generic):
         key = key.item()
     if isinstance(key, tuple):
         parts = tuple(_normal_key(k) for k in key)
         return None if any(part is None for part in parts) else parts
+    if isinstance(key, float) and math.isnan(key):
+        return None
     return key if isinstance(key, (int, float, str)) else None
 
 

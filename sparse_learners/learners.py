@@ -569,9 +569,9 @@ class TabularLearners:
         meta = self._common_meta()
         meta.update({
             "key": self.key,
-            "state_keys": [list(k) for k in keys],
+            "state_keys": [_plain(k) for k in keys],
             "state_situations": [list(self._rows[k]) for k in keys],
-            "observation_rows": [[[list(k), r] for k, r in rows.items()] for rows in self._obs_rows],
+            "observation_rows": [[[_plain(k), r] for k, r in rows.items()] for rows in self._obs_rows],
         })
         arrays = {
             "joint_q": self._joint_q[: self._n_joint_rows],
@@ -850,6 +850,11 @@ def _env_name(env):
 
 def _unknown_state(state):
     raise ValueError("state unseen when the learner was saved; pass coordinated= to load()")
+
+
+def _plain(key):
+    """A key as JSON can write it: a list, numpy scalars (a custom encoder's) as Python's."""
+    return [v.item() if isinstance(v, np.generic) else v for v in key]
 
 
 def _as_key(x):

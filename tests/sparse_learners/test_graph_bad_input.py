@@ -122,8 +122,10 @@ def test_a_raising_exact_context_is_named_and_changes_nothing():
     before.assert_unchanged()
 
 
-@pytest.mark.parametrize("key", [[0], {0}, frozenset({0}), (0, [1]), None, b"0", object],
-                         ids=["list", "set", "frozenset", "tuple of a list", "None", "bytes", "class"])
+@pytest.mark.parametrize("key", [[0], {0}, frozenset({0}), (0, [1]), None, b"0", object, float("nan"),
+                                 (1, np.float64("nan"))],
+                         ids=["list", "set", "frozenset", "tuple of a list", "None", "bytes", "class",
+                              "NaN (equal to no key, a new row at every lookup)", "a tuple holding a NaN"])
 def test_a_context_key_save_cannot_write_is_refused_at_first_use(key):
     """Unhashable keys, and hashable ones JSON cannot write (a set, None, bytes, a class):
     a TypeError naming the key, the state and the group, before any row is added."""
@@ -331,3 +333,19 @@ def test_update_refuses_a_terminated_flag_that_is_not_a_bool(terminated):
         cg.update(obs(cg, 0), S(0), joint_dict(cg, (1, 2, 0)), joint_dict(cg, (1.0, 2.0, 3.0)), obs(cg, 1), S(1),
                   terminated=terminated)
     snap.assert_unchanged()
+
+
+@pytest.mark.parametrize("groups", [
+    [[0], [1], [2], [-1, 1]],  # an agent index below 0: numpy would wrap it
+    [[0], [1], [2], [0, 3]],  # beyond the three agents
+    [[0], [1], [2], [1, 0]],  # out of order
+    [[0], [0, 1], [2], [1]],  # a single agent's table out of its place
+    [[0], [1], [2], [0, 1], [0, 1]],  # a group twice
+], ids=["negative", "beyond", "unsorted", "single misplaced", "twice"])
+def test_load_refuses_stored_groups_the_tables_cannot_be(tmp_path, groups):
+    path = tmp_path / "cg.npz"
+    saved_learner(path, None)  # groups [0], [1], [2], [0, 1]
+    rewrite(path, lambda meta: meta.update(groups=groups))
+    with pytest.raises(ValueError, match=r"the stored groups are not every single agent, then distinct sorted groups "
+                                         r"of agents in 0 \.\. 2"):
+        load(path, "none")

@@ -395,3 +395,21 @@ def test_fixed_predicate_learners_take_no_predicate_on_load(cls, tmp_path):
     cls(env, seed=0).save(tmp_path / "f.npz")
     with pytest.raises(TypeError, match=f"{cls.__name__} coordinate .* by definition; load.. takes no coordinated="):
         cls.load(tmp_path / "f.npz", coordinated=lambda state: True)
+
+
+def test_keys_of_a_custom_encoder_holding_numpy_integers_save_and_load(tmp_path):
+    """A state_encoder may return numpy integers (a key equal to its Python twin); save
+    writes them as Python ints and the loaded learner finds the same rows."""
+    def numpy_encoder(state):
+        return tuple(np.int64(v) for v in np.ravel(state))
+
+    env = walk_env()
+    learner = SparseTabularLearners(env, coordinated=predicate, state_encoder=numpy_encoder, seed=1)
+    learner.learn(env, 10, backend="python")
+    learner.save(tmp_path / "n.npz")
+    loaded = SparseTabularLearners.load(tmp_path / "n.npz", coordinated=predicate, state_encoder=numpy_encoder)
+    assert_same_learner(learner, loaded)
+    for k in range(7):
+        mine, theirs = learner.values(obs(learner, k), S(k)), loaded.values(obs(loaded, k), S(k))
+        assert mine.keys() == theirs.keys() and all(np.array_equal(mine[a], theirs[a]) for a in mine)
+    assert loaded.n_values == learner.n_values
