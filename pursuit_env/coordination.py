@@ -9,6 +9,7 @@ these with the state alone, so on another grid pass it, e.g. with ``functools.pa
 
 import functools
 from itertools import combinations
+from numbers import Integral
 
 import numpy as np
 from numba.extending import register_jitable
@@ -17,9 +18,19 @@ from pursuit_env import rules
 
 
 def _relative_cells(state, grid_size):
-    """The predators' relative cells ``dy * grid_size + dx`` (prey at cell 0), as ints."""
-    values = [int(v) for v in state]
-    return [values[2 * i + 1] * grid_size + values[2 * i] for i in range(len(values) // 2)]
+    """The predators' relative cells ``dy * grid_size + dx`` (prey at cell 0), as ints; a
+    ValueError naming the problem unless ``state`` is a state of at least two predators on
+    this grid (integer coordinates in ``[0, grid_size)``, no two predators on one cell; one
+    on the prey's cell, as after a capture, is allowed)."""
+    values = list(state) if np.ndim(state) == 1 else None
+    if values is None or len(values) < 4 or len(values) % 2 or not all(
+            isinstance(v, Integral) and not isinstance(v, (bool, np.bool_)) and 0 <= v < grid_size for v in values):
+        raise ValueError(f"a state is [dx_0, dy_0, dx_1, dy_1, ...] of at least two predators, integers in "
+                         f"[0, {grid_size}), got {state!r}")
+    cells = [int(values[2 * i + 1]) * grid_size + int(values[2 * i]) for i in range(len(values) // 2)]
+    if len(set(cells)) != len(cells):
+        raise ValueError(f"two predators on one cell is no state: {state!r}")
+    return cells
 
 
 def _close(a, b, distance, grid_size):
@@ -120,20 +131,31 @@ class GroupContexts:
     """
 
     def __init__(self, n_predators, grid_size=10, *, whole_state=False):
-        if isinstance(n_predators, bool) or not isinstance(n_predators, int) or n_predators < 2:
+        if isinstance(n_predators, bool) or not isinstance(n_predators, Integral) or n_predators < 2:
             raise ValueError(f"n_predators must be an integer >= 2, got {n_predators!r}")
-        self.n_predators, self.grid_size, self.whole_state = n_predators, int(grid_size), bool(whole_state)
-        self.groups = list(combinations(range(n_predators), 2))
+        if isinstance(grid_size, bool) or not isinstance(grid_size, Integral) or grid_size < 3:
+            raise ValueError(f"grid_size must be an integer >= 3, got {grid_size!r}")
+        self.n_predators, self.grid_size, self.whole_state = int(n_predators), int(grid_size), bool(whole_state)
+        self.groups = list(combinations(range(self.n_predators), 2))
 
     def _members(self, group):
-        return tuple(range(self.n_predators)) if self.whole_state else tuple(group)
+        """The predators ``group``'s context is made of; a ValueError unless ``group`` is a
+        single predator or a pair of this game, ascending (the learner's groups)."""
+        group = tuple(group)
+        if group not in self.groups and not (len(group) == 1 and group[0] in range(self.n_predators)):
+            raise ValueError(f"group must be a predator (i,) or a pair (i, j), i < j, of {self.n_predators}, got "
+                             f"{group!r}")
+        return tuple(range(self.n_predators)) if self.whole_state else group
 
     def count(self, group):
         """Number of contexts of ``group``."""
         return n_group_states(len(self._members(group)), self.grid_size)
 
     def index(self, state, group):
-        """Context index of ``group`` in ``state`` (``[dx_0, dy_0, ...]``)."""
+        """Context index of ``group`` in ``state`` (``[dx_0, dy_0, ...]`` of ``n_predators``)."""
+        if np.ndim(state) != 1 or len(state) != 2 * self.n_predators:
+            raise ValueError(f"a state of {self.n_predators} predators has {2 * self.n_predators} coordinates, got"
+                             f" {state!r}")
         return group_context(state, self._members(group), self.grid_size)[1]
 
     def __eq__(self, other):

@@ -210,7 +210,7 @@ def compiled_model(env):
         ours = [coordination.GroupContexts(env.n_predators, g, whole_state=whole) for whole in (False, True)]
         if distance is None or context not in ours:
             return None
-        return CompiledGraph(pairs, (relative, _close_table(int(distance), g), context.whole_state), active_pairs,
+        return CompiledGraph(pairs, (relative, _close_table(distance, g), context.whole_state), active_pairs,
                              context_index)
 
     return CompiledModel(

@@ -29,10 +29,12 @@ captures (``tests/pursuit_env/test_npred_env.py``).
 
 import functools
 import itertools
+from numbers import Integral
 
 import numpy as np
 
 from pursuit_env import rules
+from pursuit_env.coordination import _relative_cells
 
 
 @functools.lru_cache(maxsize=8)
@@ -78,9 +80,14 @@ def manual_policy(state, grid_size=10, capture_support=1):
     ``capture_support`` must be the env's: the policy captures once ``1 + capture_support``
     predators stand next to the prey.
     """
-    values = [int(v) for v in state]
-    cells = [values[2 * i + 1] * grid_size + values[2 * i] for i in range(len(values) // 2)]
+    cells = _relative_cells(state, grid_size)
     n = len(cells)
+    if 0 in cells:
+        raise ValueError(f"a predator is on the prey (the episode has ended): no action in {state!r}")
+    if isinstance(capture_support, bool) or not isinstance(capture_support, Integral) or not (
+            0 <= capture_support <= min(n - 1, 3)):  # the env's range: supporters stand on the prey's other neighbours
+        raise ValueError(f"capture_support must be an integer in [0, {min(n - 1, 3)}] with {n} predators, got"
+                         f" {capture_support!r}")
     targets, distance = _walking_distances(grid_size)
     adjacent = [i for i, cell in enumerate(cells) if cell in targets]
     actions = [rules.STAY] * n

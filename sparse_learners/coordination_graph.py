@@ -290,10 +290,11 @@ class CoordinationGraphLearners(TabularLearners):
     def _maximise(self, factors, agents, uniforms, first_ties):
         size = math.prod(int(self.n_actions[i]) for i in agents)
         if self.maximiser != "max_plus" and size <= self.enumeration_limit:
-            return graphs.maximise_enumerated(factors, agents, self.n_actions, uniforms, first_ties)
+            return graphs.maximise_enumerated(factors, agents, self.n_actions, uniforms, first_ties, check=False)
         if self.maximiser == "exact":
-            return graphs.variable_elimination(factors, agents, self.n_actions, uniforms, first_ties)
-        return graphs.max_plus(factors, agents, self.n_actions, uniforms, first_ties, self.max_plus_iterations)
+            return graphs.variable_elimination(factors, agents, self.n_actions, uniforms, first_ties, check=False)
+        return graphs.max_plus(factors, agents, self.n_actions, uniforms, first_ties, self.max_plus_iterations,
+                               check=False)
 
     def _select(self, situation, uniforms, mode, actions_out):
         """Each component's joint action into ``actions_out``, with one uniform per agent
@@ -309,10 +310,10 @@ class CoordinationGraphLearners(TabularLearners):
                                      f" more than enumeration_limit={self.enumeration_limit}: raise the limit, use"
                                      " maximiser='auto' (max-plus beliefs beyond it) or exploration='epsilon_greedy'")
                 chosen = graphs.boltzmann_max_plus(factors, agents, self.n_actions, uniforms, self.temperature,
-                                                   self.max_plus_iterations)
+                                                   self.max_plus_iterations, check=False)
             elif mode == kernels.BOLTZMANN:
                 chosen = graphs.boltzmann(factors, self._factors(rules, positions, self._weights), agents,
-                                          self.n_actions, u, self.temperature)
+                                          self.n_actions, u, self.temperature, check=False)
             elif mode == kernels.EPSILON_GREEDY and u < self.epsilon:
                 chosen = graphs.unravel(int(u / self.epsilon * size), agents, self.n_actions)
             else:

@@ -26,6 +26,11 @@ one uniform ``u`` in ``[0, 1)`` per agent and decision; an enumerated decision u
 uniform of the component's lowest agent (the paper's shared random number); ties between
 maximal entries are broken as the kernels break them: the ``int(u * k)``-th of the ``k``
 maximal entries (row-major), or with ``first_ties`` the first.
+
+Every maximiser checks its factors (:func:`_check_factors`: a ValueError naming a group out
+of order, an agent outside the component, a table of another shape) unless called with
+``check=False``, as :class:`~sparse_learners.CoordinationGraphLearners` calls them on the
+factors it builds itself (the check would cost a fifth of a generic step).
 """
 
 import math
@@ -48,6 +53,9 @@ def components(n_agents, groups):
     """The connected components of the graph on agents ``0 .. n_agents - 1`` whose
     (hyper)edges are ``groups``: a list of groups, every agent in exactly one, in order of
     their lowest agent. An agent in no group is a component of its own."""
+    for group in groups:
+        if not len(group) or not all(isinstance(i, (int, np.integer)) and 0 <= i < n_agents for i in group):
+            raise ValueError(f"a group must hold agents in 0 .. {n_agents - 1}, got {tuple(group)!r}")
     parent = list(range(n_agents))
 
     def root(i):
@@ -69,12 +77,34 @@ def components(n_agents, groups):
     return [tuple(m) for _, m in sorted(members.items())]
 
 
+def _check_factors(factors, agents, n_actions):
+    """A ValueError unless ``agents`` and every factor's group are groups (distinct agents,
+    ascending; the groups within ``agents``) and every table has its group's shape: the
+    maximisers lay tables along the agents' axes by that order, and would read a table of
+    another order or shape silently wrong. (A learner's every decision passes here, so the
+    common case is a few C-level calls per factor.)"""
+    agents = tuple(agents)
+    if sorted(set(agents)) != list(agents):
+        raise ValueError(f"agents must be distinct and ascending, got {agents!r}")
+    counts = {i: int(n_actions[i]) for i in agents}
+    for f, (group, table) in enumerate(factors):
+        needs = tuple(map(counts.get, group))  # None for an agent outside the component
+        if group and np.shape(table) == needs and sorted(set(group)) == list(group):
+            continue
+        outside = sorted({int(i) for i in group} - set(counts))
+        if outside:
+            raise ValueError(f"factor {f}'s group {tuple(group)} holds agents {outside}, outside the component {agents}")
+        if not group or sorted(set(group)) != list(group):
+            raise ValueError(f"factor {f}'s group must be distinct agents in ascending order, got {tuple(group)!r}")
+        raise ValueError(f"factor {f}'s table has shape {np.shape(table)}; its group {tuple(group)} needs {needs}")
+
+
 def _broadcast_shape(group, scope, n_actions):
     """Shape that lays a ``group``'s table along the axes of ``scope`` (both ascending)."""
     return tuple(int(n_actions[i]) if i in group else 1 for i in scope)
 
 
-def joint_values(factors, agents, n_actions, combine=np.add):
+def joint_values(factors, agents, n_actions, combine=np.add, *, check=True):
     """The sum of ``factors`` over the joint actions of ``agents`` (a group holding every
     factor's group): float64 of shape ``tuple(n_actions[i] for i in agents)``.
 
@@ -82,6 +112,8 @@ def joint_values(factors, agents, n_actions, combine=np.add):
     factor's joint values are its table, bit for bit; a single factor over ``agents`` is
     returned as it is, not copied). ``combine=np.multiply`` gives the product instead (of
     weights tables: a joint action's Boltzmann weight)."""
+    if check:
+        _check_factors(factors, agents, n_actions)
     if len(factors) == 1 and tuple(factors[0][0]) == tuple(agents):
         return factors[0][1]
     shape = tuple(int(n_actions[i]) for i in agents)
@@ -108,11 +140,11 @@ def pick_greedy(values, u, first_ties=False):
                               first_ties))
 
 
-def maximise_enumerated(factors, agents, n_actions, uniforms, first_ties=False):
+def maximise_enumerated(factors, agents, n_actions, uniforms, first_ties=False, *, check=True):
     """Exact maximum by enumerating the joint table of ``agents`` (row-major, lowest agent
     slowest), the tie broken with ``uniforms[agents[0]]``. Returns ``(actions, value)``:
     ``actions`` a dict agent -> action, ``value`` the maximum."""
-    table = joint_values(factors, agents, n_actions)
+    table = joint_values(factors, agents, n_actions, check=check)
     flat = table.reshape(-1)
     index = pick_greedy(flat, uniforms[agents[0]], first_ties)
     return unravel(index, agents, n_actions), float(flat[index])
@@ -150,7 +182,7 @@ def elimination_order(groups, agents, n_actions):
     return order, largest
 
 
-def variable_elimination(factors, agents, n_actions, uniforms, first_ties=False, order=None):
+def variable_elimination(factors, agents, n_actions, uniforms, first_ties=False, order=None, *, check=True):
     """Exact maximum by variable elimination (Guestrin et al.; Kok & Vlassis 2006, sec. 3).
 
     Eliminating agent ``x`` replaces the factors that hold it by one table over their other
@@ -160,6 +192,8 @@ def variable_elimination(factors, agents, n_actions, uniforms, first_ties=False,
     maximiser is equally likely when several exist). ``order`` defaults to
     :func:`elimination_order`'s. Returns ``(actions, value)`` like
     :func:`maximise_enumerated`; ``value`` is the chosen joint action's value."""
+    if check:
+        _check_factors(factors, agents, n_actions)
     if order is None:
         order, _ = elimination_order([g for g, _ in factors], agents, n_actions)
     pool = list(factors)
@@ -168,7 +202,7 @@ def variable_elimination(factors, agents, n_actions, uniforms, first_ties=False,
         touching = [f for f in pool if x in f[0]]
         pool = [f for f in pool if x not in f[0]]
         scope = tuple(sorted(set().union(*[g for g, _ in touching], {x})))
-        combined = joint_values(touching, scope, n_actions)
+        combined = joint_values(touching, scope, n_actions, check=False)  # tables of this function's making
         axis = scope.index(x)
         pool.append((scope[:axis] + scope[axis + 1 :], combined.max(axis=axis)))
         eliminated.append((x, scope, combined))
@@ -179,7 +213,7 @@ def variable_elimination(factors, agents, n_actions, uniforms, first_ties=False,
     return actions, value_of(factors, actions)
 
 
-def pack_factors(factors, agents, n_actions):
+def pack_factors(factors, agents, n_actions, *, check=True):
     """The factor arrays of :func:`max_plus_kernel` for ``factors`` over the component
     ``agents`` (ascending; position ``m`` is agent ``agents[m]``).
 
@@ -187,7 +221,10 @@ def pack_factors(factors, agents, n_actions):
     ``(n,)``, ``(F,)``, ``(F, G)`` (``G`` the largest group, at least 1; unused slots 0) and
     ``(F,)``, and float64 ``flat``, the tables row-major one after another (factor ``f``'s
     from ``factor_bases[f]``). Raises ``ValueError`` for a group reaching outside
-    ``agents`` or a table whose shape is not its group's actions."""
+    ``agents``, a group not of distinct ascending agents, or a table whose shape is not its
+    group's actions (:func:`_check_factors`)."""
+    if check:
+        _check_factors(factors, agents, n_actions)
     position = {int(i): m for m, i in enumerate(agents)}
     action_counts = np.array([int(n_actions[i]) for i in agents], dtype=np.int64)
     width = max([len(group) for group, _ in factors], default=1)
@@ -196,14 +233,7 @@ def pack_factors(factors, agents, n_actions):
     factor_bases = np.zeros(len(factors), dtype=np.int64)
     tables, base = [], 0
     for f, (group, table) in enumerate(factors):
-        outside = [int(i) for i in group if int(i) not in position]
-        if outside:
-            raise ValueError(f"factor {f}'s group {tuple(group)} holds agents {outside}, outside the component"
-                             f" {tuple(agents)}")
-        shape = tuple(int(n_actions[i]) for i in group)
         table = np.asarray(table, dtype=np.float64)
-        if table.shape != shape:
-            raise ValueError(f"factor {f}'s table has shape {table.shape}; its group {tuple(group)} needs {shape}")
         factor_sizes[f] = len(group)
         factor_positions[f, : len(group)] = [position[int(i)] for i in group]
         factor_bases[f] = base
@@ -395,12 +425,12 @@ def sample_beliefs(n, action_counts, beliefs, weights, uniforms, temperature, sc
                                         temperature, 0.0, scratch)
 
 
-def _run_max_plus(factors, agents, n_actions, uniforms, first_ties, iterations):
+def _run_max_plus(factors, agents, n_actions, uniforms, first_ties, iterations, check):
     """:func:`max_plus_kernel` on a factor list: ``(packed factors, work arrays, actions by
     position, value)``."""
-    if iterations < 1:
-        raise ValueError(f"max-plus needs at least one iteration, got {iterations!r}")
-    packed = pack_factors(factors, agents, n_actions)
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
+        raise ValueError(f"max-plus needs at least one iteration (an integer), got {iterations!r}")
+    packed = pack_factors(factors, agents, n_actions, check=check)
     action_counts, factor_sizes, factor_positions = packed[:3]
     work = max_plus_workspace(len(agents), len(factors), factor_positions.shape[1], int(np.max(action_counts)))
     by_position = np.array([uniforms[i] for i in agents], dtype=np.float64)
@@ -410,7 +440,7 @@ def _run_max_plus(factors, agents, n_actions, uniforms, first_ties, iterations):
     return packed, work, actions, float(value)
 
 
-def max_plus(factors, agents, n_actions, uniforms, first_ties=False, iterations=MAX_PLUS_ITERATIONS):
+def max_plus(factors, agents, n_actions, uniforms, first_ties=False, iterations=MAX_PLUS_ITERATIONS, *, check=True):
     """Approximate maximum by max-plus (payoff propagation; Kok & Vlassis, JMLR 2006).
 
     Messages run on the factor graph, so groups of any size work (for pairs this is the
@@ -430,11 +460,12 @@ def max_plus(factors, agents, n_actions, uniforms, first_ties=False, iterations=
 
     One implementation: this packs the factors (:func:`pack_factors`) and runs
     :func:`max_plus_kernel`, which the compiled engine calls too."""
-    _, _, actions, value = _run_max_plus(factors, agents, n_actions, uniforms, first_ties, iterations)
+    _, _, actions, value = _run_max_plus(factors, agents, n_actions, uniforms, first_ties, iterations, check)
     return {int(i): int(a) for i, a in zip(agents, actions)}, value
 
 
-def boltzmann_max_plus(factors, agents, n_actions, uniforms, temperature, iterations=MAX_PLUS_ITERATIONS):
+def boltzmann_max_plus(factors, agents, n_actions, uniforms, temperature, iterations=MAX_PLUS_ITERATIONS, *,
+                       check=True):
     """Boltzmann exploration on a component too large to enumerate (beyond
     :data:`ENUMERATION_LIMIT`): a dict agent -> action.
 
@@ -448,7 +479,7 @@ def boltzmann_max_plus(factors, agents, n_actions, uniforms, temperature, iterat
     (then this is exactly Eq. 7)."""
     if not temperature > 0:
         raise ValueError(f"Boltzmann exploration needs a temperature > 0, got {temperature!r}")
-    packed, work, _, _ = _run_max_plus(factors, agents, n_actions, uniforms, True, iterations)
+    packed, work, _, _ = _run_max_plus(factors, agents, n_actions, uniforms, True, iterations, check)
     _, beliefs, weights, scratch, _, _ = work
     by_position = np.array([uniforms[i] for i in agents], dtype=np.float64)
     actions = np.zeros(len(agents), dtype=np.int64)
@@ -456,7 +487,7 @@ def boltzmann_max_plus(factors, agents, n_actions, uniforms, temperature, iterat
     return {int(i): int(a) for i, a in zip(agents, actions)}
 
 
-def boltzmann(factors, weight_factors, agents, n_actions, u, temperature):
+def boltzmann(factors, weight_factors, agents, n_actions, u, temperature, *, check=True):
     """A joint action of ``agents`` drawn with ``P(a) = exp(Q(a) / T) / sum_b exp(Q(b) / T)``
     over the enumerated joint table (Eq. 7 over the component), with one uniform ``u``
     (:func:`sparse_learners.kernels.choose`). ``weight_factors``: the same factors' weights
@@ -464,9 +495,11 @@ def boltzmann(factors, weight_factors, agents, n_actions, u, temperature):
     factor order (no exponential per joint action), and should those weights overflow or
     all underflow, :func:`~sparse_learners.kernels.choose` recomputes them from the joint
     values. Returns a dict agent -> action."""
-    flat = joint_values(factors, agents, n_actions).reshape(1, -1)
+    if not temperature > 0:
+        raise ValueError(f"Boltzmann exploration needs a temperature > 0, got {temperature!r}")
+    flat = joint_values(factors, agents, n_actions, check=check).reshape(1, -1)
     with np.errstate(over="ignore", under="ignore", invalid="ignore"):  # inf or nan: choose's fallback
-        weights = joint_values(weight_factors, agents, n_actions, np.multiply).reshape(1, -1)
+        weights = joint_values(weight_factors, agents, n_actions, np.multiply, check=check).reshape(1, -1)
     index = kernels.choose(flat, weights, 0, flat.shape[1], u, kernels.BOLTZMANN, temperature, 0.0,
                            np.empty(flat.shape[1]))
     return unravel(int(index), agents, n_actions)

@@ -237,7 +237,8 @@ def steps_to_termination(model, policy, *, solver="auto"):
     ``||b - (I - P_pi) T||`` is at most ``ITERATIVE_RESIDUAL`` (1e-9) times ``||b||``, else
     :class:`ConvergenceError`; ``"auto"`` (default) is direct for an integer policy and
     iterative for a stochastic one (whose LU fills in badly: on the 9,702-state game, 0.05 s
-    iterative against about 5 minutes and 1.2 GB direct). States from which the policy
+    iterative against about 5 minutes and 1.2 GB direct), falling back to direct where
+    BiCGSTAB stalls (it can on small triangular chains). States from which the policy
     does not terminate with probability 1 get ``inf``.
     """
     return _policy_moments(model, policy, second=False, solver=solver)[0]
@@ -290,6 +291,7 @@ def _policy_moments(model, policy, *, second, solver):
     ordinary, weights, mixtures, terminal = _prepared(model)
     n_states = model.n_states
     pi = _policy_matrix(policy, n_states, model.n_actions)
+    fallback = solver == "auto"  # iterative first for a stochastic policy, direct should BiCGSTAB stall
     if solver == "auto":
         solver = "direct" if np.asarray(policy).dtype.kind in "iu" else "iterative"
     s_pi = (pi @ ordinary).tocsr()
@@ -311,8 +313,12 @@ def _policy_moments(model, policy, *, second, solver):
     d_f = d[used][:, keep]
     # T = 1 + T' gives E T^2 = 1 + 2 E T' + E T'^2 = 2 E T - 1 + E T'^2: the same system.
     second_rhs = (lambda m1: 2.0 * m1 - 1.0) if second else None
-    solve = _solve_iterative if solver == "iterative" else _solve_direct
-    m1, m2 = solve(s_f, w_f, d_f, second_rhs)
+    try:
+        m1, m2 = (_solve_iterative if solver == "iterative" else _solve_direct)(s_f, w_f, d_f, second_rhs)
+    except ConvergenceError:
+        if not fallback:
+            raise
+        m1, m2 = _solve_direct(s_f, w_f, d_f, second_rhs)
     mean[keep] = m1
     if second:
         second_moment[keep] = m2

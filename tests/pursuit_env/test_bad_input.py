@@ -379,3 +379,62 @@ def test_options_must_be_a_mapping(make):
     with pytest.raises(TypeError, match="options must be a dict or None, got int"):
         env.reset(seed=5, options=5)
     assert snapshot(game) == before
+
+
+# -- the coordination predicates, contexts and the manual policy --------------------
+
+from pursuit_env import GroupContexts, close_to_coordinate, coordinating_pairs, group_context  # noqa: E402
+from pursuit_env.policies import manual_policy  # noqa: E402
+
+NOT_STATES = {
+    "a coordinate below 0 (would wrap to another cell)": [-1, 0, 1, 0],
+    "a coordinate beyond the grid": [10, 0, 1, 0],
+    "an odd length": [1, 0, 2, 0, 3],
+    "one predator": [1, 0],
+    "a float coordinate": [1.5, 0, 2, 0],
+    "a bool coordinate": [True, 0, 2, 0],
+    "two predators on one cell": [1, 0, 1, 0],
+    "not a sequence": 5,
+}
+
+
+@pytest.mark.parametrize("name", list(NOT_STATES))
+def test_functions_of_a_state_refuse_what_is_no_state(name):
+    state = NOT_STATES[name]
+    match = "two predators on one cell" if "one cell" in name else r"a state is \[dx_0, dy_0, dx_1, dy_1, \.\.\.\]"
+    for call in (lambda: close_to_coordinate(state), lambda: coordinating_pairs(state),
+                 lambda: group_context(state, (0, 1)), lambda: manual_policy(state)):
+        with pytest.raises(ValueError, match=match):
+            call()
+
+
+def test_functions_of_a_state_take_numpy_states_and_a_capture():
+    state = np.array([9, 0, 9, 2], dtype=np.int32)  # two apart across the edge
+    assert close_to_coordinate(state) is True and coordinating_pairs(state) == [(0, 1)]
+    assert coordinating_pairs([0, 0, 5, 5, 5, 6]) == [(1, 2)]  # predator 0 on the prey, after a capture
+    with pytest.raises(ValueError, match="a predator is on the prey"):
+        manual_policy([0, 0, 5, 5])
+
+
+@pytest.mark.parametrize("support", [-1, 2, 1.0, True])
+def test_manual_policy_refuses_a_capture_support_the_game_cannot_have(support):
+    with pytest.raises(ValueError, match=r"capture_support must be an integer in \[0, 1\] with 2 predators"):
+        manual_policy([1, 0, 5, 5], capture_support=support)
+
+
+@pytest.mark.parametrize("group", [(0, 9), (0, 0), (), (1, 0), (0, 1, 2)])
+def test_group_contexts_refuse_groups_of_no_table(group):
+    contexts = GroupContexts(3)
+    for call in (lambda: contexts.count(group), lambda: contexts.index([1, 0, 2, 0, 3, 0], group),
+                 lambda: GroupContexts(3, whole_state=True).count(group)):
+        with pytest.raises(ValueError, match=r"group must be a predator \(i,\) or a pair \(i, j\), i < j, of 3"):
+            call()
+
+
+def test_group_contexts_refuse_a_state_of_another_game_and_bad_arguments():
+    with pytest.raises(ValueError, match="a state of 3 predators has 6 coordinates"):
+        GroupContexts(3, whole_state=True).index([1, 0, 2, 0, 3, 0, 4, 0], (0, 1))
+    for kwargs in ({"grid_size": 2.7}, {"grid_size": -1}, {"grid_size": True}):
+        with pytest.raises(ValueError, match="grid_size must be an integer >= 3"):
+            GroupContexts(3, **kwargs)
+    assert GroupContexts(np.int64(3)) == GroupContexts(3)  # numpy integers, as the env takes them

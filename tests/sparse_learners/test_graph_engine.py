@@ -7,6 +7,7 @@ engine; what the engine cannot run is refused clearly, changing nothing."""
 
 import functools
 import itertools
+import math
 import types
 
 import numpy as np
@@ -52,7 +53,7 @@ def python_state(cells, grid_size=10):
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 6])
-@pytest.mark.parametrize("distance", [1, 2, 3])
+@pytest.mark.parametrize("distance", [1, 2, 3, math.inf])  # inf: every pair coordinates
 def test_compiled_coordination_and_contexts_equal_the_python_ones(n, distance):
     """On every two-predator state and on 3,000 random states for more predators: the
     compiled active_pairs names coordinating_pairs' pairs in its order, and context_index
@@ -68,7 +69,7 @@ def test_compiled_coordination_and_contexts_equal_the_python_ones(n, distance):
         all_cells = [np.array([0, *(int(r) for r in rules.index_to_relative_cells(i, 2, 100))]) for i in
                      range(env.n_states)]
     else:
-        rng = np.random.default_rng(n * 10 + distance)
+        rng = np.random.default_rng(n * 10 + min(distance, 9))
         all_cells = [random_cells(rng, n) for _ in range(3000)]
     out = np.empty(len(pairs), dtype=np.int64)
     members = np.empty(n, dtype=np.int64)
@@ -85,7 +86,10 @@ def test_compiled_coordination_and_contexts_equal_the_python_ones(n, distance):
                 row = context_index(cells, graph.data, members, len(group))
                 assert row == contexts.index(state, group)
                 assert 0 <= row < contexts.count(group)
-    assert len(seen) > 1  # the states tried include coordinated and uncoordinated ones
+    if distance == math.inf:
+        assert seen == {len(pairs)}
+    else:
+        assert len(seen) > 1  # the states tried include coordinated and uncoordinated ones
 
 
 def test_the_model_compiles_only_its_own_coordination_and_contexts():

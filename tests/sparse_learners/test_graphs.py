@@ -453,3 +453,52 @@ if __name__ == "__main__":
         exact, mean_gap, worst_gap = cyclic_gap_study(n_agents=n_agents, n_edges=n_edges, n_actions=n_actions,
                                                       iterations=iterations)
         print(f"{n_agents} {n_actions} {n_edges} {iterations} {exact}/200 {mean_gap:.4f} {worst_gap:.4f}")
+
+
+# -- rejected factor lists: the maximisers would read them silently wrong --
+
+T32 = np.array([[0.0, 9.0], [1.0, 0.0], [2.0, 0.0]])  # shape (3, 2): agent 1 (3 actions) on axis 0
+
+
+@pytest.mark.parametrize("factors, agents, match", [
+    ([((1, 0), T32)], (0, 1), r"factor 0's group must be distinct agents in ascending order, got \(1, 0\)"),
+    ([((0, 0), np.zeros((2, 2)))], (0,), r"factor 0's group must be distinct agents in ascending order, got \(0, 0\)"),
+    ([((), np.zeros(()))], (0, 1), "factor 0's group must be distinct agents"),
+    ([((0, 1), np.zeros((3, 2)))], (0, 1), r"factor 0's table has shape \(3, 2\); its group \(0, 1\) needs \(2, 3\)"),
+    ([((0, 1), T32.T)], (1, 0), r"agents must be distinct and ascending, got \(1, 0\)"),
+    ([((0, 2), np.zeros((2, 2)))], (0, 1), r"holds agents \[2\], outside the component \(0, 1\)"),
+], ids=["unsorted group", "repeated agent", "empty group", "table of another shape", "unsorted agents", "outside"])
+def test_every_maximiser_refuses_factors_it_would_misread(factors, agents, match):
+    n_actions, uniforms = [2, 3, 2], [0.5] * 3
+    weights = [(g, np.exp(t)) for g, t in factors]
+    calls = {
+        "joint_values": lambda: graphs.joint_values(factors, agents, n_actions),
+        "enumerated": lambda: graphs.maximise_enumerated(factors, agents, n_actions, uniforms),
+        "elimination": lambda: graphs.variable_elimination(factors, agents, n_actions, uniforms),
+        "max_plus": lambda: graphs.max_plus(factors, agents, n_actions, uniforms),  # a repeated agent: heap corruption
+        "boltzmann_max_plus": lambda: graphs.boltzmann_max_plus(factors, agents, n_actions, uniforms, 1.0),
+        "boltzmann": lambda: graphs.boltzmann(factors, weights, agents, n_actions, 0.5, 1.0),
+    }
+    for name, call in calls.items():
+        with pytest.raises(ValueError, match=match):
+            call()
+
+
+@pytest.mark.parametrize("groups, match", [([(-1, 0)], r"got \(-1, 0\)"), ([(0, 3)], r"got \(0, 3\)"),
+                                           ([()], r"got \(\)")])
+def test_components_refuse_agents_outside_the_graph(groups, match):
+    with pytest.raises(ValueError, match=r"a group must hold agents in 0 \.\. 2, " + match):
+        graphs.components(3, groups)
+
+
+@pytest.mark.parametrize("temperature", [0.0, -1.0, math.nan])
+def test_boltzmann_needs_a_positive_temperature(temperature):
+    factors = [((0,), np.zeros(2))]
+    with pytest.raises(ValueError, match="temperature > 0"):
+        graphs.boltzmann(factors, factors, (0,), [2], 0.5, temperature)
+
+
+@pytest.mark.parametrize("iterations", [1.5, True, 0])
+def test_max_plus_needs_a_whole_number_of_iterations(iterations):
+    with pytest.raises(ValueError, match=r"at least one iteration \(an integer\)"):
+        graphs.max_plus([((0,), np.zeros(2))], (0,), [2], [0.5], iterations=iterations)

@@ -286,3 +286,22 @@ def test_planning_does_not_import_the_game():
     imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
     imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     assert not any(name.startswith("pursuit_env") for name in imported), imported
+
+
+def test_auto_solver_falls_back_to_direct_where_bicgstab_stalls():
+    """A triangular three-state chain (0 -> 1 -> 2 -> end under action 1; action 0 steps
+    back) on which BiCGSTAB stops at a relative residual of 0.2: the default solver still
+    answers, with the direct solve's exact steps; asked for by name, iterative still refuses."""
+    ordinary = np.zeros((6, 3))
+    ordinary[0, 1] = ordinary[2, 2] = 1.0  # state 0 or 1, action 0: one state on
+    ordinary[1, 0] = ordinary[3, 1] = ordinary[5, 2] = 1.0  # action 1: back (state 2, action 1: stay)
+    terminal = np.zeros(6)
+    terminal[4] = 1.0  # state 2, action 0: the end
+    model = MixtureModel(3, 2, sp.csr_matrix(ordinary), sp.csr_matrix((6, 0)), sp.csr_matrix((0, 3)), terminal,
+                         -np.ones(6))
+    half = np.full((3, 2), 0.5)
+    with pytest.raises(planning.ConvergenceError, match="BiCGSTAB did not converge"):
+        planning.steps_to_termination(model, half, solver="iterative")
+    direct = planning.steps_to_termination(model, half, solver="direct")
+    np.testing.assert_allclose(direct, [6.0, 4.0, 2.0], rtol=1e-12)
+    np.testing.assert_array_equal(planning.steps_to_termination(model, half), direct)
