@@ -68,7 +68,7 @@ def _method_list(known):
 
 def _directory(text):
     """An argparse type: a directory path, not empty (``Path("")`` is the current directory)."""
-    if not text.strip():
+    if not text:
         raise argparse.ArgumentTypeError("expected a directory, got an empty path")
     return Path(text)
 

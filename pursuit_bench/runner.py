@@ -9,11 +9,13 @@ the finished runs; different arguments are refused rather than mixed.
 import json
 import logging
 import os
+import queue
 import socket
 import sys
 import tempfile
+import threading
 import zipfile
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +44,7 @@ def check_out(out, protocol):
     except (OSError, ValueError):  # ValueError: json.JSONDecodeError, UnicodeDecodeError
         existing = None
     if isinstance(existing, dict):
-        added = {k: v for k, v in protocol.added_fields.items() if k in wanted}
+        added = {k: v for k, v in getattr(protocol, "added_fields", {}).items() if k in wanted}
         existing = {**added, **existing}  # a protocol.json older than a field
     if existing != wanted:
         differing = sorted(k for k in wanted if existing.get(k) != wanted[k]) if isinstance(existing, dict) else []
@@ -121,9 +123,11 @@ def run_all(protocol, out, *, workers=None, backend="local", ray_address=None, q
     progress = _progress(len(tasks), len(tasks) - len(todo), quiet)
 
     def keep(result):
-        save_run(runs_dir, result)
-        results[(result["method"], result["run"])] = result
-        progress.update(1)
+        task = (result["method"], result["run"])
+        if results[task] is None:  # once, though an interrupt may have come between this and its caller's record
+            save_run(runs_dir, result)
+            results[task] = result
+            progress.update(1)
 
     try:
         _execute(protocol, todo, workers, backend, ray_address, keep)
@@ -133,45 +137,77 @@ def run_all(protocol, out, *, workers=None, backend="local", ray_address=None, q
 
 
 def _execute(protocol, todo, workers, backend, ray_address, keep):
-    """Run the tasks ``todo``, passing each finished run to ``keep`` as it completes.
+    """Run the tasks ``todo``, passing each finished run to ``keep`` (once) as it completes.
 
-    Ctrl-C (KeyboardInterrupt) drops the runs not started and keeps those in progress
-    when they finish, then propagates; a second Ctrl-C while they finish stops the process
-    at once without them (the worker threads cannot be interrupted, and would hold its exit).
+    Local threads: on Ctrl-C (KeyboardInterrupt), or a run that raises, the runs not started
+    are dropped and those in progress are kept when they finish, then the exception
+    propagates; a second Ctrl-C while they finish stops the process at once without them
+    (the worker threads cannot be interrupted, and would hold its exit). Ray: an exception
+    cancels the tasks not finished.
     """
     if not todo:
         return
     if backend == "ray":
-        for result in _execute_ray(protocol, todo, ray_address):
-            keep(result)
+        _execute_ray(protocol, todo, ray_address, keep)
         return
-    workers = workers or os.cpu_count() or 1
+    # The workers hand their results over through a queue, and report under a lock which
+    # runs are in progress, so that an interrupt at any point (even inside submit, whose
+    # thread start it may cut short) loses no run that finishes.
+    finished, lock = queue.Queue(), threading.Condition()  # Queue.get, unlike SimpleQueue.get, wakes for Ctrl-C
+    in_progress, stopped = set(), []
+
+    def work(task):
+        with lock:
+            if stopped:  # dropped: not started before the interrupt
+                return
+            in_progress.add(task)
+        try:
+            item = (_run_task(protocol, *task), None)
+        except BaseException as error:  # handed to the main thread, which raises it
+            item = (None, error)
+        finished.put(item)
+        with lock:
+            in_progress.discard(task)
+            lock.notify_all()
+
     # Threads, not processes: the compiled engine releases the GIL, and one process
     # compiles it once instead of once per worker.
-    pool = ThreadPoolExecutor(max_workers=workers)
-    futures = set()  # submitted and not yet kept
+    pool = ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+    result = None  # the run being kept, kept again should an interrupt cut that short
     try:
-        for method, run in todo:
-            futures.add(pool.submit(_run_task, protocol, method, run))
-        for future in as_completed(set(futures)):
-            keep(future.result())
-            futures.discard(future)
-    except KeyboardInterrupt:
-        running = {future for future in futures if not future.cancel()}  # in progress, or done and not kept
-        if running:
-            print(f"pursuit-bench: interrupted; keeping the {len(running)} run(s) in progress when they finish"
-                  " (Ctrl-C again to stop now without them)", file=sys.stderr)
+        for task in todo:
+            pool.submit(work, task)
+        for _ in todo:
+            result, error = finished.get()
+            if error is not None:
+                raise error
+            keep(result)
+    except BaseException as error:
         try:
-            for future in as_completed(running):
-                if future.exception() is None:  # a run that failed (or was itself interrupted) has nothing to keep
-                    keep(future.result())
+            with lock:
+                stopped.append(True)
+                running = len(in_progress)
+            if isinstance(error, KeyboardInterrupt) and running:
+                print(f"pursuit-bench: interrupted; keeping the {running} run(s) in progress when they finish"
+                      " (Ctrl-C again to stop now without them)", file=sys.stderr)
+            if result is not None:
+                keep(result)
+            with lock:
+                while in_progress:  # each puts its result before it leaves
+                    lock.wait()
+            while not finished.empty():
+                result, failure = finished.get()
+                if failure is None:  # a run that failed (or was itself interrupted) has nothing to keep
+                    keep(result)
         except KeyboardInterrupt:
             print("pursuit-bench: stopped; the runs in progress are lost, finished runs are kept, rerun to resume",
                   file=sys.stderr)
+            sys.stdout.flush()
+            sys.stderr.flush()
             os._exit(130)
         raise
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)  # an error: the runs not started are dropped
+        pool.shutdown(wait=True)
 
 
 def _run_task(protocol, method, run):
@@ -213,13 +249,18 @@ def _unreachable(address, timeout=5.0):
     return None
 
 
-def _execute_ray(protocol, todo, ray_address):
+def _execute_ray(protocol, todo, ray_address, keep):
     ray = check_ray(ray_address)
     remote_run = ray.remote(_run_task)
     pending = [remote_run.remote(protocol, m, r) for m, r in todo]
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1)
-        yield ray.get(done[0])
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            keep(ray.get(done[0]))
+    except BaseException:
+        for ref in pending:  # no worker keeps computing what would not be kept
+            ray.cancel(ref)
+        raise
 
 
 def _progress(total, done, quiet):

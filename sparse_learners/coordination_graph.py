@@ -196,8 +196,8 @@ class CoordinationGraphLearners(TabularLearners):
         normal = _normal_key(context)
         if normal is None:
             raise TypeError(f"the context returned {context!r} on state {state!r}, group {group}: a key must be an"
-                            " int, float, string or tuple of them (save writes the keys)")
-        return normal
+                            " int, float (not NaN), string, None or tuple of them (save writes the keys)")
+        return normal[0]
 
     def _row(self, g, context):
         """Rule ``g``'s row for ``context`` (from :meth:`_context`), added if new."""
@@ -702,21 +702,24 @@ def _context_kind(context):
 
 
 def _normal_key(key):
-    """A callable context's key as :meth:`CoordinationGraphLearners.save` writes and
-    ``load`` reads it back (numpy scalars as Python's), or None if it is not an int, float,
-    string or tuple of them (a NaN is not: it equals no key, itself included)."""
+    """``(key,)``, a callable context's key as :meth:`CoordinationGraphLearners.save` writes
+    and ``load`` reads it back (numpy scalars as Python's), or None if it is not an int,
+    float, string, None or tuple of them (a NaN is not: it equals no key, itself included)."""
     if isinstance(key, np.generic):
         key = key.item()
+    if key is None or isinstance(key, (int, str)) or (isinstance(key, float) and not math.isnan(key)):
+        return (key,)
     if isinstance(key, tuple):
-        parts = tuple(_normal_key(k) for k in key)
-        return None if any(part is None for part in parts) else parts
-    if isinstance(key, float) and math.isnan(key):
-        return None
-    return key if isinstance(key, (int, float, str)) else None
+        parts = [_normal_key(k) for k in key]
+        return None if None in parts else (tuple(part[0] for part in parts),)
+    return None
 
 
 def _json_key(key):
-    """A context key as JSON: tuples (of tuples) become lists."""
+    """A context key as JSON: tuples (of tuples) become lists, numpy scalars (a custom
+    state encoder's, keying the default context) Python's."""
+    if isinstance(key, np.generic):
+        return key.item()
     return [_json_key(k) for k in key] if isinstance(key, tuple) else key
 
 

@@ -778,12 +778,14 @@ def step_env(env, agents, actions, reward_array):
         reward_array[i] = rewards[agent]
     info = infos[agents[0]]
     global_reward = info["global_reward"] if "global_reward" in info else float(kernels.reward_sum(reward_array))
-    ending = [agent for agent in agents if terminations[agent] or truncations[agent]]
-    if ending and len(ending) != len(agents):  # the joint update has no value for the agents that go on
-        raise RuntimeError(f"tabular learners need the episode to end for every agent of {agents} together; "
-                           f"this step ended it for {ending} only")
-    terminated = any(terminations[agent] for agent in agents)
-    return observations, global_reward, terminated, bool(ending)
+    terminated = any(terminations.values())
+    ended = terminated or any(truncations.values())
+    if ended:
+        ending = [agent for agent in agents if terminations[agent] or truncations[agent]]
+        if len(ending) != len(agents):  # the joint update has no value for the agents that go on
+            raise RuntimeError(f"tabular learners need the episode to end for every agent of {agents} together; "
+                               f"this step ended it for {ending} only")
+    return observations, global_reward, terminated, ended
 
 
 _NO_STATISTICS = (np.zeros((0, 0)),) * 3  # the engine's statistics arguments of a learner that keeps none
@@ -879,16 +881,21 @@ def _check_number(name, value, low, high, *, low_open=False, high_open=False):
 
 
 def _checked_flag(name, value):
-    """``value`` as a bool, or a TypeError naming it unless it is a bool."""
+    """``value`` as a bool, or a TypeError naming it unless it is a bool (or a 0-d bool array)."""
+    if isinstance(value, np.ndarray) and value.shape == () and value.dtype == np.bool_:
+        value = value.item()
     if not isinstance(value, (bool, np.bool_)):
         raise TypeError(f"{name} must be True or False, got {value!r}")
     return bool(value)
 
 
 def _finite_number(name, value):
-    """``value`` as a float, or a ValueError naming it unless it is a finite real number."""
+    """``value`` as a float, or a ValueError naming it unless it is a finite real number (a
+    0-d numeric array is one, as an env wrapper may return; a bool or a string is not)."""
+    if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "iuf":
+        value = value.item()
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) or not math.isfinite(_float(value)):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
+        raise ValueError(f"{name} must be a finite real number, got {value!r}")
     return float(value)
 
 

@@ -115,7 +115,7 @@ def test_ctrl_c_keeps_the_runs_in_progress_and_starts_no_other(baseline_dir, tmp
         if (method, run_index) == ("IL", 0):  # Ctrl-C, delivered to the main thread as the terminal does
             signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
         interrupt_seen.wait(timeout=60)  # both still running when the main thread takes the interrupt
-        time.sleep(0.2)
+        time.sleep(1.0)  # time for the main thread to drop the queued runs and count these
         return real(protocol, method, run_index)
 
     def default_handler_noting_it(signum, frame):
@@ -133,6 +133,28 @@ def test_ctrl_c_keeps_the_runs_in_progress_and_starts_no_other(baseline_dir, tmp
     assert sorted(p.name for p in (out / "runs").iterdir()) == ["IL-0.npz", "IL-1.npz"]
     for name in ("IL-0.npz", "IL-1.npz"):
         assert same_run_arrays(load_npz(out / "runs" / name), load_npz(baseline_dir / "runs" / name))
+
+
+def test_a_failing_run_keeps_the_run_in_progress_beside_it(baseline_dir, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    real = protocol_module.run
+    both_running = threading.Barrier(2)
+
+    def one_fails(protocol, method, run_index):
+        if (method, run_index) in (("IL", 0), ("IL", 1)):
+            both_running.wait(timeout=60)
+        if (method, run_index) == ("IL", 0):
+            raise RuntimeError("a bug in run 0")
+        time.sleep(0.5)  # still running when run 0 fails
+        return real(protocol, method, run_index)
+
+    monkeypatch.setattr(protocol_module, "run", one_fails)
+    with pytest.raises(RuntimeError, match="a bug in run 0"):
+        bench("reproduce", *SMALL, "--workers", "2", "--out", out)
+    # IL-1 is kept (and so is a run the freed worker may have started before the error was seen)
+    kept = sorted(p.name for p in (out / "runs").iterdir())
+    assert "IL-1.npz" in kept and "IL-0.npz" not in kept and len(kept) < len(ALL_TASKS)
+    assert same_run_arrays(load_npz(out / "runs" / "IL-1.npz"), load_npz(baseline_dir / "runs" / "IL-1.npz"))
 
 
 @pytest.mark.parametrize(

@@ -122,19 +122,20 @@ def test_a_raising_exact_context_is_named_and_changes_nothing():
     before.assert_unchanged()
 
 
-@pytest.mark.parametrize("key", [[0], {0}, frozenset({0}), (0, [1]), None, b"0", object, float("nan"),
+@pytest.mark.parametrize("key", [[0], {0}, frozenset({0}), (0, [1]), b"0", object, float("nan"),
                                  (1, np.float64("nan"))],
-                         ids=["list", "set", "frozenset", "tuple of a list", "None", "bytes", "class",
+                         ids=["list", "set", "frozenset", "tuple of a list", "bytes", "class",
                               "NaN (equal to no key, a new row at every lookup)", "a tuple holding a NaN"])
 def test_a_context_key_save_cannot_write_is_refused_at_first_use(key):
-    """Unhashable keys, and hashable ones JSON cannot write (a set, None, bytes, a class):
+    """Unhashable keys, and hashable ones JSON cannot write back (a set, bytes, a class) or
+    no lookup finds again (NaN):
     a TypeError naming the key, the state and the group, before any row is added."""
     cg = CoordinationGraphLearners(three_agents(), coordination=lambda s: [(0, 1)],
                                    context=lambda s, g: key if s[0] == 1 else int(s[0]), seed=0)
     cg.values(obs(cg, 0), S(0))
     before = Snapshot(cg)
-    message = (f"the context returned {key!r} on state array([1]), group (0, 1): a key must be an int, float, string"
-               " or tuple of them (save writes the keys)")
+    message = (f"the context returned {key!r} on state array([1]), group (0, 1): a key must be an int, float (not"
+               " NaN), string, None or tuple of them (save writes the keys)")
     with pytest.raises(TypeError, match=re.escape(message)):
         cg.values(obs(cg, 1), S(1))
     before.assert_unchanged()
@@ -349,3 +350,22 @@ def test_load_refuses_stored_groups_the_tables_cannot_be(tmp_path, groups):
     with pytest.raises(ValueError, match=r"the stored groups are not every single agent, then distinct sorted groups "
                                          r"of agents in 0 \.\. 2"):
         load(path, "none")
+
+
+def test_none_and_numpy_keys_of_a_custom_encoder_save_and_load(tmp_path):
+    """A context returning None for a single agent (JSON's null), and the default context
+    keyed by a state encoder of numpy integers: both save, load and find their rows."""
+    def encoder(state):
+        return tuple(np.int64(v) for v in np.ravel(state))
+
+    env = TableEnv(4, [2, 3, 2], ring, max_steps=6)
+    for context, kwargs in ((lambda s, g: None if len(g) == 1 else int(s[0]), {}), (None, {"state_encoder": encoder})):
+        cg = CoordinationGraphLearners(env, coordination=lambda s: [(0, 1)], context=context, seed=3, **kwargs)
+        cg.learn(env, 20, backend="python")
+        cg.save(tmp_path / "k.npz")
+        loaded = CoordinationGraphLearners.load(tmp_path / "k.npz", coordination=lambda s: [(0, 1)], context=context,
+                                                **kwargs)
+        for k in range(4):
+            mine, theirs = cg.values(obs(cg, k), S(k)), loaded.values(obs(loaded, k), S(k))
+            assert mine.keys() == theirs.keys() and all(mine[g].tobytes() == theirs[g].tobytes() for g in mine)
+        assert loaded.n_values == cg.n_values

@@ -205,8 +205,8 @@ GOOD_REWARDS = {"agent_0": 1.0, "agent_1": -1.0}
     ({"agent_0": 0, "agent_1": -1}, GOOD_REWARDS, ValueError, r"action of agent_1 out of range: -1"),
     ({"agent_0": 1.0, "agent_1": 0}, GOOD_REWARDS, TypeError, r"action of agent_0 must be an integer, got 1.0"),
     ({"agent_0": True, "agent_1": 0}, GOOD_REWARDS, TypeError, r"action of agent_0 must be an integer, got True"),
-    (GOOD_ACTIONS, {"agent_0": "a lot", "agent_1": 0.0}, ValueError, "reward of agent_0 must be a finite number, got .a lot."),
-    (GOOD_ACTIONS, {"agent_0": None, "agent_1": 0.0}, ValueError, "reward of agent_0 must be a finite number, got None"),
+    (GOOD_ACTIONS, {"agent_0": "a lot", "agent_1": 0.0}, ValueError, "reward of agent_0 must be a finite real number, got .a lot."),
+    (GOOD_ACTIONS, {"agent_0": None, "agent_1": 0.0}, ValueError, "reward of agent_0 must be a finite real number, got None"),
     ([1, 2], GOOD_REWARDS, TypeError, "actions must be a dict keyed by agent, got list"),
 ])
 @pytest.mark.parametrize("k,k_next", [(0, 2), (2, 0), (0, 0), (2, 2)])
@@ -353,11 +353,11 @@ def test_learners_need_a_parallel_env(not_an_env, trained_learner):
 
 
 @pytest.mark.parametrize("rewards, global_reward, terminated, error, match", [
-    ({"agent_0": math.nan, "agent_1": 0.0}, None, False, ValueError, "reward of agent_0 must be a finite number"),
-    ({"agent_0": 0.0, "agent_1": math.inf}, None, False, ValueError, "reward of agent_1 must be a finite number"),
-    ({"agent_0": 0.0, "agent_1": 10**400}, None, False, ValueError, "reward of agent_1 must be a finite number"),
-    ({"agent_0": True, "agent_1": 0.0}, None, False, ValueError, "reward of agent_0 must be a finite number"),
-    ({"agent_0": 0.0, "agent_1": 0.0}, math.inf, False, ValueError, "global_reward must be a finite number"),
+    ({"agent_0": math.nan, "agent_1": 0.0}, None, False, ValueError, "reward of agent_0 must be a finite real number"),
+    ({"agent_0": 0.0, "agent_1": math.inf}, None, False, ValueError, "reward of agent_1 must be a finite real number"),
+    ({"agent_0": 0.0, "agent_1": 10**400}, None, False, ValueError, "reward of agent_1 must be a finite real number"),
+    ({"agent_0": True, "agent_1": 0.0}, None, False, ValueError, "reward of agent_0 must be a finite real number"),
+    ({"agent_0": 0.0, "agent_1": 0.0}, math.inf, False, ValueError, "global_reward must be a finite real number"),
     ({"agent_0": 0.0, "agent_1": 0.0}, None, "no", TypeError, "terminated must be True or False, got 'no'"),
     ({"agent_0": 0.0, "agent_1": 0.0}, None, 1, TypeError, "terminated must be True or False"),
 ])
@@ -386,3 +386,19 @@ def test_integers_beyond_a_float_are_rejected_by_name(name):
 def test_encoders_are_checked_at_construction(kwargs, error, match):
     with pytest.raises(error, match=match):
         IndependentLearners(tiny_env(), **kwargs)
+
+
+def test_update_takes_numpy_scalars_and_0_d_arrays_as_a_wrapper_returns_them():
+    """What learn() takes from a wrapped env (SuperSuit's reward_lambda may return 0-d
+    arrays), update() takes too: the same update as from Python floats."""
+    def updated(rewards, terminated):
+        learner = SparseTabularLearners(tiny_env(), coordinated=coordinated_from_2, alpha=0.5, seed=0)
+        learner.update(obs(learner, 2), S(2), {"agent_0": 1, "agent_1": 2}, rewards, obs(learner, 0), S(0),
+                       terminated=terminated)
+        return learner._joint_q.copy(), learner._ind_q.copy()
+
+    plain = updated({"agent_0": 1.5, "agent_1": -2.0}, True)
+    for rewards, terminated in (({"agent_0": np.array(1.5), "agent_1": np.float32(-2.0)}, np.array(True)),
+                                ({"agent_0": np.float64(1.5), "agent_1": np.array(-2)}, np.bool_(True))):
+        got = updated(rewards, terminated)
+        assert np.array_equal(got[0], plain[0]) and np.array_equal(got[1], plain[1])
