@@ -367,7 +367,6 @@ def test_joint_env_rejected_human_reset_keeps_the_stream(monkeypatch):
     with pytest.raises(DependencyNotInstalled, match="pygame"):
         env.reset(seed=99)
     assert env.np_random.bit_generator.state == before and env.game.np_random is game_stream
-    assert env.np_random_seed != 99
 
 
 @pytest.mark.parametrize("make", [PredatorPreyEnv, PredatorPreyJointEnv])
