@@ -128,11 +128,7 @@ class PredatorPreyEnv(ParallelEnv):
             raise ValueError(f"n_predators={n_predators} is too many for a {grid_size}x{grid_size} grid: the "
                              f"predators and the prey need n_predators + 1 <= grid_size**2 - 1 = "
                              f"{grid_size * grid_size - 1} cells (one left free)")
-        most_support = min(n_predators - 1, 3)  # a mover's supporters stand on the prey's other 3 neighbours
-        if (isinstance(capture_support, bool) or not isinstance(capture_support, Integral)
-                or not 0 <= capture_support <= most_support):
-            raise ValueError(f"capture_support must be an integer in [0, {most_support}] with {n_predators} predators"
-                             f" (the other predators next to the prey, at most 3), got {capture_support!r}")
+        capture_support = rules.checked_capture_support(capture_support, n_predators)
         if isinstance(exact_state_limit, bool) or not isinstance(exact_state_limit, Integral) or exact_state_limit < 0:
             raise ValueError(f"exact_state_limit must be a non-negative integer, got {exact_state_limit!r}")
         for name, value in (
@@ -167,7 +163,7 @@ class PredatorPreyEnv(ParallelEnv):
         self.prey_stay_probability = float(prey_stay_probability)
         self.max_cycles = int(max_cycles)
         self.relocate_on_collision = bool(relocate_on_collision)
-        self.capture_support = int(capture_support)
+        self.capture_support = capture_support
         self.exact_state_limit = int(exact_state_limit)
         # The two-predator game of the paper steps through the scalar rules (rules.play_step,
         # measured faster); any other steps through rules.play_step_into (docs/performance.md).

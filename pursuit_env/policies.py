@@ -29,7 +29,6 @@ captures (``tests/pursuit_env/test_npred_env.py``).
 
 import functools
 import itertools
-from numbers import Integral
 
 import numpy as np
 
@@ -84,10 +83,7 @@ def manual_policy(state, grid_size=10, capture_support=1):
     n = len(cells)
     if 0 in cells:
         raise ValueError(f"a predator is on the prey (the episode has ended): no action in {state!r}")
-    if isinstance(capture_support, bool) or not isinstance(capture_support, Integral) or not (
-            0 <= capture_support <= min(n - 1, 3)):  # the env's range: supporters stand on the prey's other neighbours
-        raise ValueError(f"capture_support must be an integer in [0, {min(n - 1, 3)}] with {n} predators, got"
-                         f" {capture_support!r}")
+    capture_support = rules.checked_capture_support(capture_support, n)
     targets, distance = _walking_distances(grid_size)
     adjacent = [i for i, cell in enumerate(cells) if cell in targets]
     actions = [rules.STAY] * n

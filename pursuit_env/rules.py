@@ -30,6 +30,7 @@ pair proved equal by the tests: the predators' move (:func:`move_predators` /
 
 import ctypes
 import functools
+from numbers import Integral
 
 from llvmlite import ir
 from numba import float64, int64, njit, types
@@ -414,6 +415,17 @@ def n_states_of(grid_size, n_predators):
     for i in range(1, n_predators + 1):
         count *= n_cells - i
     return count
+
+
+def checked_capture_support(capture_support, n_predators):
+    """``capture_support`` as an int, or ``ValueError`` unless it is an integer in
+    ``[0, min(n_predators - 1, 3)]``: a mover's supporters are other predators standing on
+    the prey's other three neighbours."""
+    most = min(n_predators - 1, 3)
+    if isinstance(capture_support, bool) or not isinstance(capture_support, Integral) or not 0 <= capture_support <= most:
+        raise ValueError(f"capture_support must be an integer in [0, {most}] with {n_predators} predators"
+                         f" (the other predators next to the prey, at most 3), got {capture_support!r}")
+    return int(capture_support)
 
 
 @register_jitable
