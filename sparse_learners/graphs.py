@@ -28,9 +28,9 @@ maximal entries are broken as the kernels break them: the ``int(u * k)``-th of t
 maximal entries (row-major), or with ``first_ties`` the first.
 
 Every maximiser checks its factors (:func:`_check_factors`: a ValueError naming a group out
-of order, an agent outside the component, a table of another shape) unless called with
-``check=False``, as :class:`~sparse_learners.CoordinationGraphLearners` calls them on the
-factors it builds itself (the check would cost a fifth of a generic step).
+of order, an agent outside the component, a table of another shape or holding NaN) unless
+called with ``check=False``, as :class:`~sparse_learners.CoordinationGraphLearners` calls
+them on the factors it builds itself (the check would cost a fifth of a generic step).
 """
 
 import math
@@ -79,9 +79,9 @@ def components(n_agents, groups):
 
 def _check_factors(factors, agents, n_actions):
     """A ValueError unless ``agents`` and every factor's group are groups (distinct agents,
-    ascending; the groups within ``agents``) and every table has its group's shape: the
-    maximisers lay tables along the agents' axes by that order, and would read a table of
-    another order or shape silently wrong. (A learner's every decision passes here, so the
+    ascending; the groups within ``agents``) and every table has its group's shape and no
+    NaN: the maximisers lay tables along the agents' axes by that order, and would read a
+    table of another order or shape silently wrong. (A learner's every decision passes here, so the
     common case is a few C-level calls per factor.)"""
     agents = tuple(agents)
     if sorted(set(agents)) != list(agents):
@@ -90,6 +90,8 @@ def _check_factors(factors, agents, n_actions):
     for f, (group, table) in enumerate(factors):
         needs = tuple(map(counts.get, group))  # None for an agent outside the component
         if group and np.shape(table) == needs and sorted(set(group)) == list(group):
+            if np.isnan(table).any():  # no order: the maximisers would disagree on it
+                raise ValueError(f"factor {f}'s table {tuple(group)} holds NaN")
             continue
         outside = sorted({int(i) for i in group} - set(counts))
         if outside:

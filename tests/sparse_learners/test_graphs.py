@@ -6,6 +6,7 @@ exactly; small-integer tables have many ties and exactly representable sums, so 
 are compared with ``==`` and actions checked to be among the maximisers.
 """
 
+import functools
 import itertools
 import math
 
@@ -294,6 +295,16 @@ def test_max_plus_rejects_factors_that_do_not_fit_the_component():
         graphs.max_plus([((0,), np.zeros(2)), ((0, 1), np.zeros((2, 2)))], (0, 1), [2, 3], [0.5, 0.5])
     with pytest.raises(ValueError, match=r"holds agents \[2\], outside the component \(0, 1\)"):
         graphs.max_plus([((0, 2), np.zeros((2, 2)))], (0, 1), [2, 2, 2], [0.5] * 3)
+
+
+@pytest.mark.parametrize("maximiser", [graphs.maximise_enumerated, graphs.variable_elimination, graphs.max_plus,
+                                       functools.partial(graphs.boltzmann_max_plus, temperature=0.4)])
+def test_maximisers_refuse_a_nan_entry(maximiser):
+    """NaN has no order: before the check, enumeration and elimination gave this table's
+    maximum as 0.5, max-plus as 1.0."""
+    table = np.array([[np.nan, 0.0], [1.0, 0.5]])
+    with pytest.raises(ValueError, match=r"factor 1's table \(0, 1\) holds NaN"):
+        maximiser([((0,), np.zeros(2)), ((0, 1), table)], (0, 1), [2, 2], [0.5, 0.5])
 
 
 # -- the compiled kernel, as the engine calls it --
