@@ -79,7 +79,7 @@ class CoordinationGraphLearners(TabularLearners):
         for name, value in (("enumeration_limit", enumeration_limit), ("max_plus_iterations", max_plus_iterations)):
             if isinstance(value, bool) or not isinstance(value, Integral) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        self.coordination, self.context = coordination, context
+        self._coordination, self._context = coordination, context
         self.maximiser, self.enumeration_limit = maximiser, int(enumeration_limit)
         self.max_plus_iterations = int(max_plus_iterations)
         self._context_kind = _context_kind(context)
@@ -104,6 +104,17 @@ class CoordinationGraphLearners(TabularLearners):
         self._known_states = set(self._situations) if self._exact else None
 
     # -- representation --
+    @property
+    def coordination(self):
+        """The coordination predicate the learner was built with (read-only: its tables and
+        cached situations follow it)."""
+        return self._coordination
+
+    @property
+    def context(self):
+        """The context the learner was built with (read-only, as :attr:`coordination`)."""
+        return self._context
+
     @property
     def _exact_contexts(self):
         """Whether the context is an exact context object (tables allocated at construction)."""
@@ -178,7 +189,7 @@ class CoordinationGraphLearners(TabularLearners):
             raise ValueError(f"{where}: a group needs at least {smallest} distinct agents, got {group!r}")
         return normal
 
-    def _context(self, state, key, group):
+    def _context_of(self, state, key, group):
         """``group``'s context in ``state`` (whose key is ``key``): its row with an exact
         context, else the key of its row (checked; nothing is added)."""
         if self.context is None:
@@ -200,7 +211,7 @@ class CoordinationGraphLearners(TabularLearners):
         return normal[0]
 
     def _row(self, g, context):
-        """Rule ``g``'s row for ``context`` (from :meth:`_context`), added if new."""
+        """Rule ``g``'s row for ``context`` (from :meth:`_context_of`), added if new."""
         if self._exact_contexts:
             return context
         row = self._keys[g].get(context)
@@ -232,7 +243,7 @@ class CoordinationGraphLearners(TabularLearners):
 
     def _plan(self, state):
         """``(key, groups, contexts)`` of ``state``: its key, its groups (see
-        :meth:`_situations_of`) and their contexts (:meth:`_context`); groups and contexts
+        :meth:`_situations_of`) and their contexts (:meth:`_context_of`); groups and contexts
         None if its situation is known. Adds nothing."""
         key = self._encode_state(state)
         if key in self._situations:
@@ -253,7 +264,7 @@ class CoordinationGraphLearners(TabularLearners):
             for group in groups:
                 if group not in self._group_index:
                     raise ValueError(f"{where} returned {group}, which is not one of the context's groups")
-        return key, groups, [self._context(state, key, group) for group in groups]
+        return key, groups, [self._context_of(state, key, group) for group in groups]
 
     def _settled(self, key, groups, contexts):
         """The situation of a :meth:`_plan`, its tables and rows added if new."""
@@ -650,7 +661,7 @@ class CoordinationGraphLearners(TabularLearners):
         given = _context_kind(context)
         try:
             learner._restore_common(meta)
-            learner.coordination, learner.context = coordination, context
+            learner._coordination, learner._context = coordination, context
             learner.maximiser, learner.enumeration_limit = meta["maximiser"], int(meta["enumeration_limit"])
             learner.max_plus_iterations = int(meta["max_plus_iterations"])
             # Archives from before the kind was saved tell only whether it was exact.

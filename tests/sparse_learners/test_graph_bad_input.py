@@ -309,12 +309,22 @@ def test_load_refuses_the_pursuit_tables_with_whole_state_contexts(tmp_path):
     assert loaded.n_values == cg.n_values == 2 * 99 * 5 + 9_702 * 25
 
 
+def test_coordination_and_context_cannot_be_replaced_on_a_learner():
+    """The tables and the cached situations follow them: a new one is a new learner."""
+    cg = CoordinationGraphLearners(PredatorPreyEnv(), coordination=coordinating_pairs, context=GroupContexts(2), seed=0)
+    context = cg.context
+    for name, value in (("context", GroupContexts(2, whole_state=True)), ("coordination", lambda state: [])):
+        with pytest.raises(AttributeError):
+            setattr(cg, name, value)
+    assert cg.context is context and cg.coordination is coordinating_pairs
+
+
 def test_the_engine_refuses_tables_another_context_would_index_beyond():
-    """A learner whose context was replaced by one with other counts: the compiled backend
-    refuses before anything runs (learn and evaluate alike)."""
+    """A learner whose context was swapped (behind the read-only attribute) for one with other
+    counts: the compiled backend refuses before anything runs (learn and evaluate alike)."""
     env = PredatorPreyEnv()
     cg = CoordinationGraphLearners(env, coordination=coordinating_pairs, context=GroupContexts(2), seed=0)
-    cg.context = GroupContexts(2, whole_state=True)
+    cg._context = GroupContexts(2, whole_state=True)
     before = Snapshot(cg)
     message = ("the compiled backend cannot run this learner: group (0,) has a table of 99 rows, the context counts"
                " 9702 for it")
