@@ -665,8 +665,10 @@ def test_a_copy_of_an_n_predator_env_plays_the_same_game(duplicate):
     for _ in range(10):
         env.step({a: 1 for a in env.agents})
     twin = {"copy": copy.copy, "deepcopy": copy.deepcopy, "pickle": lambda e: pickle.loads(pickle.dumps(e))}[duplicate](env)
-    if twin.np_random is env.np_random:  # a shallow copy shares the generator: give it an equal one
+    if duplicate == "copy":  # a shallow copy shares the generator: give it an equal one
+        assert twin.np_random is env.np_random
         twin.np_random = copy.deepcopy(env.np_random)
+    assert twin.np_random is not env.np_random
     for t in range(500):
         actions = {a: (t * (i + 1)) % 5 for i, a in enumerate(env.possible_agents)}
         first, second = env.step(actions), twin.step(actions)

@@ -104,7 +104,7 @@ def test_every_step_keeps_the_invariants(game):
             if stay == 1.0:
                 assert pos["prey"] == before["prey"]
         # Predators not relocated end exactly where their action took them.
-        if event is None or event == "capture":
+        if event in ("none", "capture"):
             assert pos[P0] == moved(before[P0], a0, g) and pos[P1] == moved(before[P1], a1, g)
         elif event == "failed_capture":
             stayed = (P1, P0)[failed]

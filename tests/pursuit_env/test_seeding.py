@@ -250,8 +250,10 @@ def test_a_copy_steps_its_own_generator(duplicate):
     for _ in range(10):
         env.step({P0: 1, P1: 3})
     twin = duplicate(env)
-    if twin.np_random is env.np_random:  # a shallow copy shares the generator: give it an equal one
+    if duplicate is copy.copy:  # a shallow copy shares the generator: give it an equal one
+        assert twin.np_random is env.np_random
         twin.np_random = copy.deepcopy(env.np_random)
+    assert twin.np_random is not env.np_random
     for t in range(500):
         actions = {P0: t % 5, P1: (2 * t) % 5}
         first, second = env.step(actions), twin.step(actions)

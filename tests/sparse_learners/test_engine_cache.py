@@ -221,16 +221,16 @@ def test_writers_racing_on_one_module_leave_it_whole(tmp_path):
     text = "X = 1\n" + "# padding\n" * 100_000
     path = tmp_path / "module.py"
     seen, errors = set(), []
-    barrier = threading.Barrier(9)
+    barrier, written = threading.Barrier(9), threading.Event()
 
     def write():
         barrier.wait()
         for _ in range(20):
             engine._write_atomically(path, text)
 
-    def read():
+    def read():  # until every writer is done
         barrier.wait()
-        for _ in range(200):
+        while not written.is_set():
             if path.exists():
                 seen.add(hashlib.sha256(path.read_bytes()).hexdigest())
 
@@ -245,11 +245,13 @@ def test_writers_racing_on_one_module_leave_it_whole(tmp_path):
     threads = [threading.Thread(target=recording(write)) for _ in range(8)] + [threading.Thread(target=recording(read))]
     for thread in threads:
         thread.start()
-    for thread in threads:
+    for thread in threads[:-1]:
         thread.join()
+    written.set()
+    threads[-1].join()
     assert not errors
     assert path.read_text() == text
-    assert seen <= {hashlib.sha256(text.encode()).hexdigest()}
+    assert seen == {hashlib.sha256(text.encode()).hexdigest()}  # read during the writes, and always whole
     assert [p.name for p in tmp_path.iterdir()] == ["module.py"]  # no temporary file left
 
 

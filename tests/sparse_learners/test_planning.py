@@ -100,9 +100,14 @@ def test_policy_evaluation_on_the_chain():
     # Geometric with p = 1/2 from state 2: E T^2 = (2 - p) / p^2 = 6.
     mean, second = planning.steps_moments(model, advance)
     assert second[2] == pytest.approx(6.0)
-    # Every policy's variance from state 2 is non-negative and the optimal one matches VI.
+    # Every terminating policy's variance is non-negative, and the optimal one matches value iteration.
+    for policy in deterministic_policies(model):
+        mean, second = planning.steps_moments(model, policy)
+        finite = np.isfinite(mean)
+        assert (second[finite] - mean[finite] ** 2 >= -1e-9).all(), policy
     opt = np.array([GAMBLE, GAMBLE, ADVANCE])
-    np.testing.assert_allclose(planning.steps_to_termination(model, opt), [3.0, 3.0, 2.0], atol=1e-12)
+    optimal = planning.min_steps_policy(model, tol=1e-12).values
+    np.testing.assert_allclose(planning.steps_to_termination(model, opt), optimal, atol=1e-9)
 
 
 def test_policy_that_never_terminates_is_infinite():
