@@ -45,9 +45,10 @@ def converged_episode(episodes, mean_curve, tolerance=0.02):
 
 def summarize(protocol, results, wall_time_s):
     """The ``summary.json`` dictionary. ``results``: the runs of :func:`pursuit_bench.runner.run_all`."""
-    methods = {}
+    methods, run_times = {}, {}
     for method in protocol.methods:
         runs = [r for r in results if r["method"] == method]
+        run_times[method] = round(float(np.mean([r["wall_time_s"] for r in runs])), 2)  # as computed, resumed or not
         curves = np.array([r["capture_time"] for r in runs])
         final = curves[:, -1]
         low, high = bootstrap_ci(final, seed=protocol.seed)
@@ -70,6 +71,7 @@ def summarize(protocol, results, wall_time_s):
         "versions": _versions(),
         "seed": protocol.seed,
         "wall_time_s": round(wall_time_s, 2),
+        "mean_run_wall_time_s": run_times,
         "methods": methods,
     }
 

@@ -26,6 +26,7 @@ from bench_helpers import (
     STARTS,
     bench,
     curve_lines,
+    load_npz,
     one_error_line,
     read_curves,
 )
@@ -88,6 +89,10 @@ def test_summary_json_schema_and_statistics_recomputed_from_the_csv(baseline_dir
     assert summary["protocol"] == SMALL_PROTOCOL.as_dict()
     assert summary["seed"] == 0
     assert isinstance(summary["wall_time_s"], (int, float)) and summary["wall_time_s"] >= 0
+    assert list(summary["mean_run_wall_time_s"]) == list(ALL_METHODS)
+    for method, seconds in summary["mean_run_wall_time_s"].items():
+        runs = [load_npz(baseline_dir / "runs" / f"{method}-{r}.npz") for r in range(RUNS)]
+        assert seconds == round(float(np.mean([run["wall_time_s"] for run in runs])), 2)
     for package in ("python", "numpy", "numba"):
         assert isinstance(summary["versions"][package], str)
     assert list(summary["methods"]) == list(ALL_METHODS)
