@@ -34,7 +34,7 @@ test-slow: install
 	$(BIN)/python -m pytest -q -m slow
 
 # The conformance suite against the oldest and the newest supported PettingZoo and Gymnasium
-# (docs: README, Dependencies), each in its own venv, .venv-pz-oldest and .venv-pz-newest.
+# (README, the "Supported:" paragraph), each in its own venv, .venv-pz-oldest and .venv-pz-newest.
 RANGE_TESTS := tests/pursuit_env/test_conformance.py tests/pursuit_env/test_seeding.py tests/pursuit_env/test_bad_input.py
 RANGE_oldest := pettingzoo==1.24.0 gymnasium==0.28.1
 RANGE_newest := pettingzoo==1.28.0 gymnasium==1.4.0
