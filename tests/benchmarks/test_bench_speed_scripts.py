@@ -34,6 +34,8 @@ def _load(name):
         ("graph_speed", ["--n", "3", "--repeats", "1", "--warmup", "5", "--python-episodes", "1", "--engine-episodes",
                          "5"], {"predators"}),
         ("max_plus_speed", ["--repeats", "1", "--calls", "10"], {"agents"}),
+        ("core_choice", ["--repeats", "1", "--warmup", "5", "--engine-episodes", "5", "--python-episodes", "1"],
+         {"learners"}),
     ],
 )
 def test_speed_script_runs_and_writes_its_figures(name, argv, keys, tmp_path, monkeypatch, capsys):

@@ -18,7 +18,8 @@ from sparse_helpers import ExactTableEnv, TableEnv
 
 from pursuit_env import GroupContexts, PredatorPreyEnv, close_to_coordinate, coordinating_pairs, rules
 from pursuit_env.model import active_pairs, context_index
-from sparse_learners import CoordinationGraphLearners, SparseTabularLearners, engine, graphs, kernels
+from sparse_learners import (CoordinationGraphLearners, IndependentLearners, MDPLearners, SparseTabularLearners, engine,
+                             graphs, kernels)
 
 PARAMS = {
     "boltzmann": {},
@@ -151,6 +152,30 @@ def test_two_predators_engine_equals_generic_and_the_sparse_learner(params):
             else:
                 for i, agent in enumerate(sparse.agents):
                     assert rows[i][index].tobytes() == values[agent].tobytes(), (index, agent)
+
+
+@pytest.mark.parametrize("distance, dedicated", [(-1, IndependentLearners), (math.inf, MDPLearners)])
+def test_the_empty_and_the_complete_pursuit_graph_learn_il_and_mdp_tables_in_the_engine(distance, dedicated):
+    """The presets benchmarks/core_choice.py times against the dedicated engines: pairs at
+    distance -1 (never) and inf (always), every rule keyed by the global state, learn
+    IndependentLearners' and MDPLearners' tables bit for bit, with the same statistics."""
+    env_graph, env_dedicated = PredatorPreyEnv(max_cycles=1000), PredatorPreyEnv(max_cycles=1000)
+    cg = CoordinationGraphLearners(env_graph, coordination=functools.partial(coordinating_pairs, distance=distance),
+                                   context=GroupContexts(2, whole_state=True), seed=4)
+    other = dedicated(env_dedicated, seed=4)
+    stats = cg.learn(env_graph, 30, backend="compiled")
+    assert_same_stats(stats, other.learn(env_dedicated, 30, backend="compiled"))
+    assert stats["terminated"].any()
+    nobody = dict.fromkeys(other.agents)
+    for index in range(env_dedicated.n_states):
+        values = other.values(nobody, env_dedicated.state_from_index(index))
+        if dedicated is MDPLearners:
+            assert cg._tables[2][index].tobytes() == values["joint"].reshape(-1).tobytes(), index
+        else:
+            for i, agent in enumerate(other.agents):
+                assert cg._tables[i][index].tobytes() == values[agent].tobytes(), (index, agent)
+    learned = cg._tables[2] if dedicated is MDPLearners else cg._tables[0]
+    assert (learned != 0).sum() > 100
 
 
 @pytest.mark.parametrize("n", [3, 4])
