@@ -1,5 +1,5 @@
 """The paper's three learners against their coordination-graph presets, side by side in one
-run: the measurement behind keeping two cores (docs/learners.md, "One core, or two").
+run: the measurement behind keeping two cores (docs/learners.md, "One core, not two").
 
 Each pair learns the same tables bit for bit (tests/sparse_learners/test_graph_engine.py,
 test_graphs_learners.py) on the paper's game; the presets key every rule by the global
@@ -13,7 +13,8 @@ noise of a shared machine hits all alike. Per CPU second of the timing thread
 (``time.thread_time``); medians of the rounds, and the median of each round's preset /
 dedicated ratio.
 
-    python benchmarks/core_choice.py [--repeats 7] [--python-episodes 20] [--json PATH]
+    python benchmarks/core_choice.py [--repeats 7] [--warmup 20000] [--engine-episodes 20000]
+                                     [--python-episodes 0] [--json PATH]
 """
 
 import argparse

@@ -43,12 +43,17 @@ def converged_episode(episodes, mean_curve, tolerance=0.02):
     return int(episodes[np.argmax(within)])
 
 
+def mean_run_wall_time(runs):
+    """The mean of ``runs``' own wall times in seconds, as they were computed (resumed or not), rounded to 0.01."""
+    return round(float(np.mean([r["wall_time_s"] for r in runs])), 2)
+
+
 def summarize(protocol, results, wall_time_s):
     """The ``summary.json`` dictionary. ``results``: the runs of :func:`pursuit_bench.runner.run_all`."""
     methods, run_times = {}, {}
     for method in protocol.methods:
         runs = [r for r in results if r["method"] == method]
-        run_times[method] = round(float(np.mean([r["wall_time_s"] for r in runs])), 2)  # as computed, resumed or not
+        run_times[method] = mean_run_wall_time(runs)
         curves = np.array([r["capture_time"] for r in runs])
         final = curves[:, -1]
         low, high = bootstrap_ci(final, seed=protocol.seed)

@@ -216,7 +216,7 @@ CSV_FIELDS = ("method", "n_predators", "runs", "final_capture_time", "ci95_low",
 def summarize(protocol, results, wall_time_s):
     """The ``scaling.json`` dictionary: one row per method and n (``results``: the runs of
     :func:`pursuit_bench.runner.run_all`); an MDP row that did not run gives the size it needs."""
-    from pursuit_bench.report import _versions, bootstrap_ci
+    from pursuit_bench.report import _versions, bootstrap_ci, mean_run_wall_time
 
     rows = []
     for n in protocol.n_predators:
@@ -237,7 +237,7 @@ def summarize(protocol, results, wall_time_s):
                 "ci95_low": float(low), "ci95_high": float(high), "n_values": values,
                 "table_bytes": None if values is None else values * _BYTES_PER_VALUE,
                 "capped_final_evaluation": int(sum(int(r["capped"][-1]) for r in runs)),
-                "mean_run_wall_time_s": round(float(np.mean([r["wall_time_s"] for r in runs])), 2),
+                "mean_run_wall_time_s": mean_run_wall_time(runs),
                 "status": "ran",
             })
     return {"protocol": protocol.as_dict(), "paper_protocol": protocol.episodes == 200_000 and protocol.runs == 10,

@@ -422,7 +422,8 @@ def checked_capture_support(capture_support, n_predators):
     ``[0, min(n_predators - 1, 3)]``: a mover's supporters are other predators standing on
     the prey's other three neighbours."""
     most = min(n_predators - 1, 3)
-    if isinstance(capture_support, bool) or not isinstance(capture_support, Integral) or not 0 <= capture_support <= most:
+    if (isinstance(capture_support, bool) or not isinstance(capture_support, Integral)
+            or not 0 <= capture_support <= most):
         raise ValueError(f"capture_support must be an integer in [0, {most}] with {n_predators} predators"
                          f" (the other predators next to the prey, at most 3), got {capture_support!r}")
     return int(capture_support)

@@ -28,9 +28,9 @@ maximal entries are broken as the kernels break them: the ``int(u * k)``-th of t
 maximal entries (row-major), or with ``first_ties`` the first.
 
 Every maximiser checks its factors (:func:`_check_factors`: a ValueError naming a group out
-of order, an agent outside the component, a table of another shape or holding NaN) unless
-called with ``check=False``, as :class:`~sparse_learners.CoordinationGraphLearners` calls
-them on the factors it builds itself (the check would cost a fifth of a generic step).
+of order, an agent outside the component, a table of another shape or holding NaN or +inf)
+unless called with ``check=False``, as :class:`~sparse_learners.CoordinationGraphLearners`
+calls them on the factors it builds itself (the check would cost a fifth of a generic step).
 """
 
 import math
@@ -77,12 +77,13 @@ def components(n_agents, groups):
     return [tuple(m) for _, m in sorted(members.items())]
 
 
-def _check_factors(factors, agents, n_actions):
+def _check_factors(factors, agents, n_actions, *, weights=False):
     """A ValueError unless ``agents`` and every factor's group are groups (distinct agents,
-    ascending; the groups within ``agents``) and every table has its group's shape and no
-    NaN: the maximisers lay tables along the agents' axes by that order, and would read a
-    table of another order or shape silently wrong. (A learner's every decision passes here, so the
-    common case is a few C-level calls per factor.)"""
+    ascending; the groups within ``agents``) and every table has its group's shape and
+    numbers without NaN or, unless they are ``weights`` (``exp(Q / T)``, which may overflow),
+    +inf: the maximisers lay tables along the agents' axes by that order, and would read a
+    table of another order or shape silently wrong, and disagree on the maximum of one
+    holding NaN or +inf (max-plus's messages subtract their means)."""
     agents = tuple(agents)
     if sorted(set(agents)) != list(agents):
         raise ValueError(f"agents must be distinct and ascending, got {agents!r}")
@@ -90,8 +91,13 @@ def _check_factors(factors, agents, n_actions):
     for f, (group, table) in enumerate(factors):
         needs = tuple(map(counts.get, group))  # None for an agent outside the component
         if group and np.shape(table) == needs and sorted(set(group)) == list(group):
-            if np.isnan(table).any():  # no order: the maximisers would disagree on it
-                raise ValueError(f"factor {f}'s table {tuple(group)} holds NaN")
+            try:
+                ordered = np.all(~np.isnan(np.asarray(table, dtype=np.float64)))
+                bounded = weights or np.all(np.less(table, np.inf))
+            except (TypeError, ValueError):
+                raise ValueError(f"factor {f}'s table {tuple(group)} is not numbers") from None
+            if not (ordered and bounded):
+                raise ValueError(f"factor {f}'s table {tuple(group)} holds NaN" + ("" if weights else " or +inf"))
             continue
         outside = sorted({int(i) for i in group} - set(counts))
         if outside:
@@ -115,13 +121,13 @@ def joint_values(factors, agents, n_actions, combine=np.add, *, check=True):
     returned as it is, not copied). ``combine=np.multiply`` gives the product instead (of
     weights tables: a joint action's Boltzmann weight)."""
     if check:
-        _check_factors(factors, agents, n_actions)
+        _check_factors(factors, agents, n_actions, weights=combine is np.multiply)
     if len(factors) == 1 and tuple(factors[0][0]) == tuple(agents):
         return factors[0][1]
     shape = tuple(int(n_actions[i]) for i in agents)
     total = None
     for group, table in factors:
-        laid = np.reshape(table, _broadcast_shape(group, agents, n_actions))
+        laid = np.reshape(np.asarray(table, dtype=np.float64), _broadcast_shape(group, agents, n_actions))
         total = np.broadcast_to(laid, shape).astype(np.float64) if total is None else combine(total, laid)
     return np.zeros(shape) if total is None else total
 

@@ -51,6 +51,10 @@ def test_rerun_of_a_finished_out_computes_nothing_and_prints_the_table(baseline_
     stdout = capsys.readouterr().out
     assert stdout.startswith((baseline_dir / "table.md").read_text())
     assert f"results in {baseline_copy}/" in stdout
+    # The runs' times are the ones they were computed in; the rerun's own is its own.
+    first, again = (json.loads((out / "summary.json").read_text()) for out in (baseline_dir, baseline_copy))
+    assert again["mean_run_wall_time_s"] == first["mean_run_wall_time_s"]
+    assert again["wall_time_s"] < first["wall_time_s"]  # it computed nothing (0.01 s against 3.4 s here)
 
 
 @pytest.mark.parametrize("damage", ["truncated", "empty", "not a zip"])

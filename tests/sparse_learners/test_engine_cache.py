@@ -251,7 +251,7 @@ def test_writers_racing_on_one_module_leave_it_whole(tmp_path):
     threads[-1].join()
     assert not errors
     assert path.read_text() == text
-    assert seen == {hashlib.sha256(text.encode()).hexdigest()}  # read during the writes, and always whole
+    assert seen == {hashlib.sha256(text.encode()).hexdigest()}  # read while writers ran (up to the last), always whole
     assert [p.name for p in tmp_path.iterdir()] == ["module.py"]  # no temporary file left
 
 

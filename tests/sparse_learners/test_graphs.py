@@ -297,14 +297,52 @@ def test_max_plus_rejects_factors_that_do_not_fit_the_component():
         graphs.max_plus([((0, 2), np.zeros((2, 2)))], (0, 1), [2, 2, 2], [0.5] * 3)
 
 
-@pytest.mark.parametrize("maximiser", [graphs.maximise_enumerated, graphs.variable_elimination, graphs.max_plus,
-                                       functools.partial(graphs.boltzmann_max_plus, temperature=0.4)])
-def test_maximisers_refuse_a_nan_entry(maximiser):
-    """NaN has no order: before the check, enumeration and elimination gave this table's
-    maximum as 0.5, max-plus as 1.0."""
-    table = np.array([[np.nan, 0.0], [1.0, 0.5]])
-    with pytest.raises(ValueError, match=r"factor 1's table \(0, 1\) holds NaN"):
-        maximiser([((0,), np.zeros(2)), ((0, 1), table)], (0, 1), [2, 2], [0.5, 0.5])
+def boltzmann_of_values(factors, agents, n_actions, uniforms):
+    """graphs.boltzmann with the factors' weights at T = 0.4 (the factors themselves where
+    they are not numbers, for graphs.boltzmann to refuse)."""
+    try:
+        weights = [(group, np.exp(np.asarray(table, dtype=np.float64) / 0.4)) for group, table in factors]
+    except ValueError:
+        weights = factors
+    return graphs.boltzmann(factors, weights, agents, n_actions, uniforms[0], 0.4)
+
+
+DECIDERS = [graphs.maximise_enumerated, graphs.variable_elimination, graphs.max_plus,
+            functools.partial(graphs.boltzmann_max_plus, temperature=0.4), boltzmann_of_values]
+
+
+@pytest.mark.parametrize("decide", DECIDERS)
+@pytest.mark.parametrize("entry", [np.nan, np.inf])
+def test_maximisers_refuse_a_nan_or_infinite_entry(decide, entry):
+    """Neither has an order the maximisers agree on: before the check, with NaN enumeration
+    and elimination gave this table's maximum as 0.5, max-plus as 1.0; with +inf max-plus's
+    messages (each less its mean) became NaN."""
+    table = np.array([[entry, 0.0], [1.0, 0.5]])
+    with pytest.raises(ValueError, match=r"factor 1's table \(0, 1\) holds NaN or \+inf"):
+        decide([((0,), np.zeros(2)), ((0, 1), table)], (0, 1), [2, 2], [0.5, 0.5])
+
+
+@pytest.mark.parametrize("decide", DECIDERS)
+def test_maximisers_take_minus_inf_and_tables_of_other_numbers(decide):
+    """-inf masks a joint action; integer, bool and object tables of numbers are numbers."""
+    for table in ([[-np.inf, 0.0], [1.0, 0.5]], np.array([[0, 0], [1, 0]]), np.array([[0.0, 0], [1, 0]], dtype=object)):
+        decided = decide([((0,), np.zeros(2)), ((0, 1), np.asarray(table))], (0, 1), [2, 2], [0.5, 0.5])
+        if isinstance(decided, tuple):  # a maximiser's (actions, value): the maximum, at (1, 0)
+            assert decided[0] == {0: 1, 1: 0} and decided[1] == 1.0
+        else:  # a Boltzmann draw
+            assert set(decided) == {0, 1}
+    with pytest.raises(ValueError, match=r"factor 1's table \(0, 1\) is not numbers"):
+        decide([((0,), np.zeros(2)), ((0, 1), np.array([["a", "b"], ["c", "d"]]))], (0, 1), [2, 2], [0.5, 0.5])
+
+
+def test_boltzmann_takes_overflowing_weights():
+    """Weights may overflow to +inf (kernels.choose then recomputes them from the values)."""
+    values = np.array([[0.0, 400.0], [1.0, 0.5]])
+    with np.errstate(over="ignore"):
+        weights = np.exp(values / 0.4)
+    assert np.isinf(weights).any()
+    actions = graphs.boltzmann([((0, 1), values)], [((0, 1), weights)], (0, 1), [2, 2], 0.5, 0.4)
+    assert actions == {0: 0, 1: 1}
 
 
 # -- the compiled kernel, as the engine calls it --
