@@ -35,7 +35,8 @@ test-slow: install
 
 # The conformance suite against the oldest and the newest supported PettingZoo and Gymnasium
 # (README, the "Supported:" paragraph), each in its own venv, .venv-pz-oldest and .venv-pz-newest.
-RANGE_TESTS := tests/pursuit_env/test_conformance.py tests/pursuit_env/test_seeding.py tests/pursuit_env/test_bad_input.py
+RANGE_TESTS := tests/pursuit_env/test_conformance.py tests/pursuit_env/test_npred_conformance.py tests/pursuit_env/test_seeding.py \
+	tests/pursuit_env/test_bad_input.py
 RANGE_oldest := pettingzoo==1.24.0 gymnasium==0.28.1
 RANGE_newest := pettingzoo==1.28.0 gymnasium==1.4.0
 
@@ -58,11 +59,12 @@ bench: install
 # venvs, as the clients' pins do not co-install (AgileRL wants PettingZoo < 1.27 and its own
 # tensordict), built from the pinned requirements files; the project is reinstalled from the
 # working tree on every run (not editable, as a user installs it). On 2 cores: 5-10 min
-# from scratch (the venvs' builds, empty pip cache), 2-3.5 min warm (docs/integrations.md).
+# from scratch (the venvs' builds; 5 min with an empty pip cache, 10 on a loaded machine),
+# 2-3.5 min warm (docs/integrations.md).
 INTEG_CLIENTS := clients agilerl
 # What each venv must import: a broken install fails here instead of skipping its tests.
-INTEG_IMPORTS_clients := supersuit, stable_baselines3, tianshou, torchrl, benchmarl, ray.rllib
-INTEG_IMPORTS_agilerl := agilerl
+INTEG_IMPORTS_clients := torch, supersuit, stable_baselines3, tianshou, torchrl, benchmarl, ray.rllib
+INTEG_IMPORTS_agilerl := torch, agilerl.algorithms
 
 .PHONY: test-integrations clean-integrations
 .PRECIOUS: .venv-integ-%/.installed

@@ -1,8 +1,11 @@
 """PettingZoo and Gymnasium conformance, and the registrations made by ``import pursuit_env``.
 
-PettingZoo's checkers warn that MultiDiscrete spaces "probably should be" Box or
-Discrete; the spaces are MultiDiscrete on purpose, so those warnings are filtered.
-``bombardment_test`` is not used (broken upstream in 1.27).
+The checkers report some findings as warnings only (Gymnasium's passive checker: an
+observation outside its space, a NaN reward; PettingZoo's api_test: NaN or ill-shaped
+observations): every UserWarning fails these tests, except that PettingZoo's checkers warn
+that MultiDiscrete spaces "probably should be" Box or Discrete, and the spaces are
+MultiDiscrete on purpose. ``bombardment_test`` runs from PettingZoo 1.28 (1.27's passes
+``step()``'s ``None`` on as an observation).
 """
 
 import functools
@@ -26,6 +29,7 @@ with warnings.catch_warnings():
     warnings.filterwarnings("ignore", "The old environment creation API", DeprecationWarning)
     from pettingzoo.test import (
         api_test,
+        bombardment_test,
         max_cycles_test,
         parallel_api_test,
         parallel_seed_test,
@@ -38,6 +42,7 @@ import pursuit_env
 from pursuit_env import PredatorPreyEnv, PredatorPreyJointEnv, predator_prey_v0
 
 pytestmark = [
+    pytest.mark.filterwarnings("error::UserWarning"),  # first: the ignores below take precedence
     pytest.mark.filterwarnings("ignore:Observation space for each agent probably should be:UserWarning"),
     pytest.mark.filterwarnings("ignore:State space for each environment probably should be:UserWarning"),
 ]
@@ -66,10 +71,20 @@ def test_parallel_seed(observation_format):
     parallel_seed_test(functools.partial(predator_prey_v0.parallel_env, observation_format=observation_format))
 
 
-def test_render(monkeypatch):
+@FORMATS
+@pytest.mark.parametrize("n", [2, 3, 4, 8])
+def test_render(monkeypatch, observation_format, n):
     pytest.importorskip("pygame")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
-    render_test(predator_prey_v0.env)
+    render_test(functools.partial(predator_prey_v0.env, n_predators=n, observation_format=observation_format))
+
+
+@pytest.mark.skipif(tuple(map(int, pettingzoo.__version__.split(".")[:2])) < (1, 28),
+                    reason=f"PettingZoo {pettingzoo.__version__}'s bombardment_test is broken (fixed in 1.28)")
+@FORMATS
+@pytest.mark.parametrize("n", [2, 4])
+def test_bombardment(observation_format, n):
+    bombardment_test(predator_prey_v0.env(n_predators=n, observation_format=observation_format))
 
 
 def test_state():
@@ -84,12 +99,20 @@ def test_state():
 # they never meet: no collision, hence no random relocation next to the prey).
 # A stochastic prey cannot give this guarantee on the 10x10 grid: each predator must
 # then start >= 8 from the prey and >= 9 from the other, which no three cells satisfy.
+# With more predators the grid grows instead: predator i at (10 (i + 1), 0) on a torus of
+# 10 (n + 2) cells a side keeps each 10 from the prey and from every other predator.
 _FAR_APART = {"prey": (0, 0), "predator_0": (5, 0), "predator_1": (0, 5)}
+
+
+def _far_apart_positions(n):
+    if n == 2:
+        return _FAR_APART
+    return {"prey": (0, 0), **{f"predator_{i}": (10 * (i + 1), 0) for i in range(n)}}
 
 
 class _FarApartEnv(PredatorPreyEnv):
     def reset(self, seed=None, options=None):
-        return super().reset(seed=seed, options={**(options or {}), "positions": _FAR_APART})
+        return super().reset(seed=seed, options={**(options or {}), "positions": _far_apart_positions(self.n_predators)})
 
     def step(self, actions):
         out = super().step(actions)
@@ -98,16 +121,18 @@ class _FarApartEnv(PredatorPreyEnv):
         return out
 
 
-def _far_apart_parallel_env(**kwargs):
-    return _FarApartEnv(prey_stay_probability=1.0, **kwargs)
+def _far_apart_parallel_env(n=2, **kwargs):
+    return _FarApartEnv(prey_stay_probability=1.0, n_predators=n, grid_size=10 if n == 2 else 10 * (n + 2), **kwargs)
 
 
-def _far_apart_env(**kwargs):
-    return predator_prey_v0.wrap_aec(parallel_to_aec_wrapper(_far_apart_parallel_env(**kwargs)))
+def _far_apart_env(n=2, **kwargs):
+    return predator_prey_v0.wrap_aec(parallel_to_aec_wrapper(_far_apart_parallel_env(n, **kwargs)))
 
 
-def test_max_cycles():
-    max_cycles_test(types.SimpleNamespace(parallel_env=_far_apart_parallel_env, env=_far_apart_env))
+@pytest.mark.parametrize("n", [2, 3, 4, 8])
+def test_max_cycles(n):
+    max_cycles_test(types.SimpleNamespace(parallel_env=functools.partial(_far_apart_parallel_env, n),
+                                          env=functools.partial(_far_apart_env, n)))
 
 
 def _layers(env):

@@ -1,8 +1,9 @@
 """PettingZoo and Gymnasium conformance for any number of predators (n = 2 is also covered
 by test_conformance.py), the registry's kwargs, and hypothesis invariants for random ``n``.
 
-PettingZoo's checkers warn that MultiDiscrete spaces "probably should be" Box or
-Discrete; the spaces are MultiDiscrete on purpose, so those warnings are filtered.
+As in test_conformance.py (which also runs render_test, max_cycles_test and
+bombardment_test for n predators), every UserWarning fails, except PettingZoo's that
+MultiDiscrete spaces "probably should be" Box or Discrete.
 """
 
 import functools
@@ -13,6 +14,11 @@ import numpy as np
 import pettingzoo
 import pytest
 from gymnasium.utils.env_checker import check_env
+
+try:
+    from gymnasium.utils.env_match import check_environments_match
+except ImportError:  # Gymnasium < 0.29
+    check_environments_match = None
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -24,27 +30,35 @@ import pursuit_env  # noqa: F401  (registers the envs)
 from pursuit_env import PredatorPreyEnv, PredatorPreyJointEnv, predator_prey_v0, rules
 
 pytestmark = [
+    pytest.mark.filterwarnings("error::UserWarning"),  # first: the ignores below take precedence
     pytest.mark.filterwarnings("ignore:Observation space for each agent probably should be:UserWarning"),
     pytest.mark.filterwarnings("ignore:State space for each environment probably should be:UserWarning"),
-    pytest.mark.filterwarnings("ignore:.*Not able to test alternative render modes:UserWarning"),
 ]
 N_PREDATORS = [2, 3, 4, 8]
 
 
+FORMATS = pytest.mark.parametrize("observation_format", ["multidiscrete", "box"])
+
+
+@FORMATS
 @pytest.mark.parametrize("n", N_PREDATORS)
-def test_parallel_api(n):
-    parallel_api_test(predator_prey_v0.parallel_env(n_predators=n, grid_size=5), num_cycles=1000)
+def test_parallel_api(n, observation_format):
+    parallel_api_test(predator_prey_v0.parallel_env(n_predators=n, grid_size=5, observation_format=observation_format),
+                      num_cycles=1000)
 
 
+@FORMATS
 @pytest.mark.parametrize("n", N_PREDATORS)
-def test_aec_api(n):
-    api_test(predator_prey_v0.env(n_predators=n, grid_size=5), num_cycles=1000)
+def test_aec_api(n, observation_format):
+    api_test(predator_prey_v0.env(n_predators=n, grid_size=5, observation_format=observation_format), num_cycles=1000)
 
 
+@FORMATS
 @pytest.mark.parametrize("n", N_PREDATORS)
-def test_seeds(n):
-    seed_test(functools.partial(predator_prey_v0.env, n_predators=n))
-    parallel_seed_test(functools.partial(predator_prey_v0.parallel_env, n_predators=n))
+def test_seeds(n, observation_format):
+    seed_test(functools.partial(predator_prey_v0.env, n_predators=n, observation_format=observation_format))
+    parallel_seed_test(functools.partial(predator_prey_v0.parallel_env, n_predators=n,
+                                         observation_format=observation_format))
 
 
 @pytest.mark.parametrize("n", N_PREDATORS)
@@ -77,8 +91,14 @@ def test_same_seed_same_whole_run_across_resets(n):
 
 @pytest.mark.parametrize("n", N_PREDATORS)
 def test_joint_view_check_env_and_same_game(n):
-    joint = PredatorPreyJointEnv(n_predators=n, grid_size=5)
-    check_env(joint)
+    made = gymnasium.make("pursuit_env/PredatorPreyJoint-v0", n_predators=n, grid_size=5)
+    check_env(made.unwrapped)  # through the registered spec: its render modes and close are checked too
+    if check_environments_match is not None:  # Gymnasium >= 0.29
+        check_environments_match(gymnasium.make("pursuit_env/PredatorPreyJoint-v0", n_predators=n, grid_size=5,
+                                                render_mode="rgb_array", max_cycles=20),
+                                 PredatorPreyJointEnv(n_predators=n, grid_size=5, render_mode="rgb_array", max_cycles=20),
+                                 num_steps=200)
+    joint = made.unwrapped
     assert joint.action_space.nvec.tolist() == [5] * n
     assert joint.observation_space.shape == (2 * n,)
     # The joint view plays the ParallelEnv's game from the same seed.
@@ -96,6 +116,8 @@ def test_joint_view_check_env_and_same_game(n):
             par.reset()
 
 
+@pytest.mark.skipif(not hasattr(pettingzoo, "make"),
+                    reason=f"PettingZoo {pettingzoo.__version__} has no registry (pettingzoo.make came in 1.27)")
 def test_registry_takes_the_n_predator_kwargs():
     env = pettingzoo.make("parallel", "pursuit_env/PredatorPrey-v0", n_predators=4)
     assert isinstance(env, PredatorPreyEnv) and env.possible_agents == [f"predator_{i}" for i in range(4)]
