@@ -43,15 +43,31 @@ def test_the_page_has_a_program_for_every_library():
     assert sections == {"SuperSuit + Stable-Baselines3", "Tianshou", "AgileRL", "TorchRL", "BenchMARL", "Ray RLlib"}
 
 
+_TRY_IMPORTS = """
+import importlib, sys
+for name in sys.argv[1:]:
+    try:
+        importlib.import_module(name)
+    except ImportError as error:
+        print(f"{name} ({error})")
+"""
+
+
 def missing_modules(code):
-    """The top-level modules that ``code`` imports and this interpreter cannot find."""
+    """The modules that ``code`` imports (as written: ``ray.rllib``, not only ``ray``) that
+    this interpreter cannot import, each with the reason (``ray.rllib`` without its extra's
+    dependencies is found but fails to import); tried in a child, which keeps them out of
+    the test process."""
     names = set()
     for node in ast.walk(ast.parse(code)):
         if isinstance(node, ast.Import):
-            names.update(alias.name.split(".")[0] for alias in node.names)
+            names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0:
-            names.add(node.module.split(".")[0])
-    return sorted(name for name in names if importlib.util.find_spec(name) is None)
+            names.add(node.module)
+    absent = sorted({name.split(".")[0] for name in names if importlib.util.find_spec(name.split(".")[0]) is None})
+    present = sorted(name for name in names if name.split(".")[0] not in absent)
+    tried = subprocess.run([sys.executable, "-c", _TRY_IMPORTS, *present], capture_output=True, text=True, timeout=300)
+    return absent + tried.stdout.splitlines()
 
 
 @pytest.mark.parametrize("code", [code for _, code in PROGRAMS], ids=[name for name, _ in PROGRAMS])
