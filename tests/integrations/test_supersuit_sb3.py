@@ -69,3 +69,51 @@ def test_dtype_flatten_and_black_death_wrap_the_box_format_and_ppo_trains():
     # a capture or the truncation ends both), with zero observations and reward.
     assert_trained(model, max_length=MAX_CYCLES + 1)
     venv.close()
+
+
+# -- what docs/integrations.md says does not work, kept true --
+
+def test_sb3_cannot_seed_supersuits_vector_env():
+    env = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(predator_prey_v0.parallel_env()), 1, num_cpus=0,
+                                base_class="stable_baselines3")
+    with pytest.raises(AttributeError, match="'ConcatVecEnv' object has no attribute 'seed'"):
+        PPO("MlpPolicy", env, seed=0)
+    env.close()
+
+
+@pytest.mark.parametrize("wrap, message", [
+    (lambda env: ss.dtype_v0(env, np.float32), "'MultiDiscrete' object has no attribute 'low'"),
+    (lambda env: ss.flatten_v0(env), "'MultiDiscrete' object has no attribute 'low'"),
+    (ss.black_death_v3, "black death must be Box spaces"),
+])
+def test_supersuits_box_wrappers_refuse_the_default_format(wrap, message):
+    with pytest.raises((AttributeError, AssertionError, ValueError), match=message):
+        wrap(predator_prey_v0.parallel_env()).reset(seed=0)
+
+
+def test_black_death_keeps_both_predators_one_step_past_the_truncation():
+    """On the documented stack, staying predators (no capture, no collision) play episodes of
+    max_cycles steps and one more of black death, with zero rewards."""
+    env = predator_prey_v0.parallel_env(max_cycles=5, observation_format="box")
+    venv = ss.pettingzoo_env_to_vec_env_v1(ss.black_death_v3(ss.flatten_v0(ss.dtype_v0(env, np.float32))))
+    venv.reset(seed=0)
+    lengths, rewards, length = [], [], 0
+    for _ in range(24):
+        _, reward, terminated, truncated, _ = venv.step(np.zeros(2, dtype=np.int64))
+        length += 1
+        rewards.append(reward.tolist())
+        if (terminated | truncated).all():
+            lengths.append(length)
+            length = 0
+    assert lengths == [6, 6, 6, 6]
+    assert rewards == ([[-1.0, -1.0]] * 5 + [[0.0, 0.0]]) * 4
+    venv.close()
+
+
+def test_black_death_alone_steps_the_env_past_its_end():
+    env = ss.black_death_v3(predator_prey_v0.parallel_env(max_cycles=2, observation_format="box"))
+    env.reset(seed=0)
+    for _ in range(2):
+        env.step({agent: 0 for agent in env.agents})
+    with pytest.raises(RuntimeError, match="step\\(\\) called with no live agents"):
+        env.step({agent: 0 for agent in env.agents})
