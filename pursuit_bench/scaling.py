@@ -213,6 +213,14 @@ CSV_FIELDS = ("method", "n_predators", "runs", "final_capture_time", "ci95_low",
               "table_bytes", "capped_final_evaluation", "mean_run_wall_time_s", "status")
 
 
+def _is_paper_protocol(protocol):
+    """200,000 episodes x 10 runs, evaluated as the paper evaluates: every 500 episodes, 5 greedy
+    episodes from each of 100 starts (the 1,000-step caps on training and evaluation episodes
+    are ours either way, docs/scaling.md)."""
+    return (protocol.episodes, protocol.runs, protocol.eval_every, protocol.starts, protocol.repeats) == (
+        200_000, 10, 500, 100, 5)
+
+
 def summarize(protocol, results, wall_time_s):
     """The ``scaling.json`` dictionary: one row per method and n (``results``: the runs of
     :func:`pursuit_bench.runner.run_all`); an MDP row that did not run gives the size it needs."""
@@ -240,7 +248,7 @@ def summarize(protocol, results, wall_time_s):
                 "mean_run_wall_time_s": mean_run_wall_time(runs),
                 "status": "ran",
             })
-    return {"protocol": protocol.as_dict(), "paper_protocol": protocol.episodes == 200_000 and protocol.runs == 10,
+    return {"protocol": protocol.as_dict(), "paper_protocol": _is_paper_protocol(protocol),
             "versions": _versions(), "wall_time_s": round(wall_time_s, 2), "rows": rows}
 
 
@@ -259,8 +267,10 @@ def scaling_csv(summary):
 def scaling_md(summary):
     p = summary["protocol"]
     kind = "the paper's protocol" if summary["paper_protocol"] else "a SHORTENED protocol, not the paper's"
+    computing = sum(r["mean_run_wall_time_s"] * r["runs"] for r in summary["rows"] if r["runs"])
     head = (f"Scaling study, {kind}: {p['episodes']:,} episodes x {p['runs']} runs, evaluated every "
-            f"{p['eval_every']} on {p['starts']} starts x {p['repeats']}; wall time {summary['wall_time_s']:.0f} s.\n\n")
+            f"{p['eval_every']} on {p['starts']} starts x {p['repeats']}; wall time {summary['wall_time_s']:.0f} s"
+            f" (this invocation; its runs took {computing:.0f} s, resumed or not).\n\n")
     lines = ["| method | n | final capture time | 95% CI | values held | table | capped (final) | status |",
              "|---|---|---|---|---|---|---|---|"]
     for r in summary["rows"]:

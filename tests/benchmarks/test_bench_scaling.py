@@ -60,6 +60,14 @@ def test_tiny_study_writes_every_row_with_exact_value_counts(tiny_dir):
     assert (tiny_dir / "scaling.csv").read_text().splitlines()[0] == ",".join(scaling.CSV_FIELDS)
 
 
+@pytest.mark.parametrize("change, paper", [({}, True), ({"runs": 5}, False), ({"episodes": 20_000}, False),
+                                           ({"eval_every": 1000}, False), ({"starts": 10}, False),
+                                           ({"repeats": 1}, False)])
+def test_only_the_papers_training_and_evaluation_is_called_the_papers_protocol(change, paper):
+    protocol = scaling.ScalingProtocol(**{"episodes": 200_000, "runs": 10, **change})
+    assert scaling._is_paper_protocol(protocol) is paper
+
+
 def test_rerun_resumes_and_recomputes_only_the_missing_run(tiny_dir, tmp_path, calls):
     import shutil
 
