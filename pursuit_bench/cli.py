@@ -223,7 +223,8 @@ def _scaling_parser(commands):
     option("--repeats", "greedy episodes from each start per evaluation", defaults.repeats, type=_positive, metavar="N")
     option("--eval-cap", "step cap of an evaluation episode; a capped episode counts as this many steps",
            defaults.eval_cap, type=_positive, metavar="N")
-    option("--mdp-memory-gb", "run the MDP learner only where its table fits in this many GB", defaults.mdp_memory_gb,
+    option("--mdp-memory-gb", "run the MDP learner only where its value table fits in this many GB (a run holds"
+           " about twice that, with the table's weights twin)", defaults.mdp_memory_gb,
            type=float, metavar="GB")
     option("--max-cycles", "truncation of a training episode in steps", defaults.max_cycles, type=_positive,
            metavar="N")
