@@ -70,3 +70,20 @@ def test_ippo_trains_through_the_on_policy_trainer(vec_env):
     after = list(trained.actors["predator"].parameters())
     assert any(not torch.equal(b, a) for b, a in zip(before, after)), "IPPO's learn() left the actor unchanged"
     assert_finite("actor parameters", [float(a.abs().max()) for a in after])
+
+
+def test_ippo_fails_on_the_default_multidiscrete_observations():
+    """docs/integrations.md's "Needs observation_format="box"", kept true: IPPO's observation
+    preprocessing one-hot encodes MultiDiscrete([10] * 4) to 40 values and then fails."""
+    env = AsyncPettingZooVecEnv([lambda: predator_prey_v0.parallel_env(max_cycles=MAX_CYCLES) for _ in range(N_ENVS)])
+    try:
+        env.reset(seed=0)
+        agent_ids = list(env.agents)
+        agent = IPPO(observation_spaces=[env.single_observation_space(a) for a in agent_ids],
+                     action_spaces=[env.single_action_space(a) for a in agent_ids], agent_ids=agent_ids,
+                     learn_step=64, batch_size=32)
+        with pytest.raises(RuntimeError, match=r"shape '\[-1, 40\]' is invalid for input of size 16"):
+            train_multi_agent_on_policy(env, "predator_prey_v0", "IPPO", [agent], max_steps=128, evo_steps=64,
+                                        eval_steps=MAX_CYCLES, eval_loop=1, verbose=False)
+    finally:
+        env.close()
