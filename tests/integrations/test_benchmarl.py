@@ -74,8 +74,7 @@ class RecordingCallback(Callback):
         self.episode_returns += batch["next", "predator", "episode_reward"][done].flatten().tolist()
 
 
-def test_mappo_trains_on_the_box_format(tmp_path):
-    task = PredatorPreyTask.PREDATOR_PREY.get_task(config={"max_cycles": MAX_CYCLES, "observation_format": "box"})
+def experiment_config(tmp_path):
     config = ExperimentConfig.get_from_yaml()
     config.max_n_frames = FRAMES
     config.on_policy_collected_frames_per_batch = FRAMES_PER_BATCH
@@ -87,6 +86,12 @@ def test_mappo_trains_on_the_box_format(tmp_path):
     config.loggers = []
     config.checkpoint_at_end = False
     config.save_folder = str(tmp_path)
+    return config
+
+
+def test_mappo_trains_on_the_box_format(tmp_path):
+    task = PredatorPreyTask.PREDATOR_PREY.get_task(config={"max_cycles": MAX_CYCLES, "observation_format": "box"})
+    config = experiment_config(tmp_path)
     recorder = RecordingCallback()
     experiment = Experiment(
         task=task, algorithm_config=MappoConfig.get_from_yaml(), model_config=MlpConfig.get_from_yaml(),
@@ -103,3 +108,13 @@ def test_mappo_trains_on_the_box_format(tmp_path):
     # at most one capture's (37.5) and at least a collision (-50) every step.
     assert len(recorder.episode_returns) >= 2 * FRAMES // MAX_CYCLES
     assert all(-50.0 * MAX_CYCLES <= r <= 37.5 for r in recorder.episode_returns)
+
+
+def test_mlp_rejects_the_one_hot_multidiscrete_observations(tmp_path):
+    """docs/integrations.md's "Needs observation_format="box"", kept true: TorchRL one-hot
+    encodes MultiDiscrete([10] * 4) to (4, 10), which BenchMARL's MLP refuses."""
+    task = PredatorPreyTask.PREDATOR_PREY.get_task(config={"max_cycles": MAX_CYCLES})
+    one_hot = r"(?s)MLP input .*OneHot\(.*shape=torch.Size\(\[2, 4, 10\]\).* has an invalid shape"
+    with pytest.raises(ValueError, match=one_hot):
+        Experiment(task=task, algorithm_config=MappoConfig.get_from_yaml(), model_config=MlpConfig.get_from_yaml(),
+                   critic_model_config=MlpConfig.get_from_yaml(), seed=0, config=experiment_config(tmp_path))

@@ -69,3 +69,9 @@ def test_ppo_trains_on_multidiscrete_with_rllibs_flatten_connector():
     config = ppo_config("pursuit_multidiscrete", "multidiscrete").env_runners(
         env_to_module_connector=lambda env, spaces, device: FlattenObservations(multi_agent=True))
     assert_trained(train_once(config))
+
+
+def test_ppo_default_encoder_has_none_for_multidiscrete():
+    """docs/integrations.md's "Needs observation_format="box" for the default model", kept true."""
+    with pytest.raises(ValueError, match=r"No default encoder config for obs space=MultiDiscrete\(\[10 10 10 10\]\)"):
+        train_once(ppo_config("pursuit_multidiscrete_plain", "multidiscrete"))

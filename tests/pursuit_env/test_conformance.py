@@ -112,7 +112,8 @@ def _far_apart_positions(n):
 
 class _FarApartEnv(PredatorPreyEnv):
     def reset(self, seed=None, options=None):
-        return super().reset(seed=seed, options={**(options or {}), "positions": _far_apart_positions(self.n_predators)})
+        positions = _far_apart_positions(self.n_predators)
+        return super().reset(seed=seed, options={**(options or {}), "positions": positions})
 
     def step(self, actions):
         out = super().step(actions)

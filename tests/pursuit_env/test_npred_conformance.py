@@ -94,10 +94,9 @@ def test_joint_view_check_env_and_same_game(n):
     made = gymnasium.make("pursuit_env/PredatorPreyJoint-v0", n_predators=n, grid_size=5)
     check_env(made.unwrapped)  # through the registered spec: its render modes and close are checked too
     if check_environments_match is not None:  # Gymnasium >= 0.29
-        check_environments_match(gymnasium.make("pursuit_env/PredatorPreyJoint-v0", n_predators=n, grid_size=5,
-                                                render_mode="rgb_array", max_cycles=20),
-                                 PredatorPreyJointEnv(n_predators=n, grid_size=5, render_mode="rgb_array", max_cycles=20),
-                                 num_steps=200)
+        kwargs = dict(n_predators=n, grid_size=5, render_mode="rgb_array", max_cycles=20)
+        check_environments_match(gymnasium.make("pursuit_env/PredatorPreyJoint-v0", **kwargs),
+                                 PredatorPreyJointEnv(**kwargs), num_steps=200)
     joint = made.unwrapped
     assert joint.action_space.nvec.tolist() == [5] * n
     assert joint.observation_space.shape == (2 * n,)
