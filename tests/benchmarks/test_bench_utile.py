@@ -230,7 +230,7 @@ def test_hand_written_set_is_close_to_coordinate_over_all_states():
 
 def _utile_run(run, learned, capture_time, n_values, n_statistics):
     return {"method": "utile", "run": run, "episode": np.array([0, 100]), "capture_time": np.array([50.0, capture_time]),
-            "capped": np.array([0, 0]), "n_values": n_values, "n_statistics": n_statistics,
+            "capped": np.array([0, 0]), "n_values": n_values, "n_statistics": n_statistics, "wall_time_s": 2.0 + run,
             "coordinated_states": np.array(learned, dtype=np.int64).reshape(len(learned), 4)}
 
 
@@ -250,6 +250,7 @@ def test_report_fields_on_constructed_utile_runs():
     assert m["precision"] == pytest.approx(0.875)  # over the runs that learned something
     assert m["recall"] == pytest.approx(3 / 1248)
     assert (m["n_values"], m["n_statistics"], m["final_capture_time"]) == (1000, 300, 30.0)
+    assert summary["mean_run_wall_time_s"] == {"utile": 3.0}
     row = [c.strip() for c in report.table_md(summary).splitlines()[4].split("|")[1:-1]]
     assert row == ["Utile coordination", "-", "30.00", row[3], "1,000", "300", "100", "0 / 0", "3.3 (0.88 / 0.00)"]
     assert report.utile_md(summary).splitlines()[4:] == [
