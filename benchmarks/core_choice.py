@@ -21,9 +21,8 @@ import argparse
 import functools
 import math
 import statistics
-import time
 
-from pursuit_bench.machine import machine, write_figures
+from pursuit_bench.machine import learning_speed, machine, write_figures
 from pursuit_env import GroupContexts, close_to_coordinate, coordinating_pairs, predator_prey_v0
 from sparse_learners import CoordinationGraphLearners, IndependentLearners, MDPLearners, SparseTabularLearners
 
@@ -40,12 +39,6 @@ def preset(name, env):
     return CoordinationGraphLearners(env, coordination=functools.partial(coordinating_pairs,
                                                                          distance=PRESET_DISTANCE[name]),
                                      context=GroupContexts(2, whole_state=True), seed=0)
-
-
-def steps_per_cpu_second(learner, env, episodes, backend):
-    cpu = time.thread_time()
-    steps = learner.learn(env, episodes, backend=backend)["steps"].sum()
-    return steps / (time.thread_time() - cpu)
 
 
 def main(argv=None):
@@ -69,7 +62,7 @@ def main(argv=None):
         for backend in backends:
             episodes = args.engine_episodes if backend == "compiled" else args.python_episodes
             for (name, kind), (learner, env) in learners.items():
-                times[name, kind, backend].append(steps_per_cpu_second(learner, env, episodes, backend))
+                times[name, kind, backend].append(learning_speed(learner, env, episodes, backend)[1])
     figures = {}
     print(f"{'learner':8s} {'backend':9s} {'dedicated /cpu s':>17s} {'graph /cpu s':>13s} {'graph/dedicated':>16s}")
     for name in DEDICATED:

@@ -16,18 +16,10 @@ depends on the other jobs, the CPU figure much less), and the engine / generic r
 
 import argparse
 import statistics
-import time
 
-from pursuit_bench.machine import machine, write_figures
+from pursuit_bench.machine import learning_speed, machine, write_figures
 from pursuit_env import GroupContexts, coordinating_pairs, predator_prey_v0
 from sparse_learners import CoordinationGraphLearners
-
-
-def timed(learner, env, episodes, backend):
-    """``(steps per wall second, steps per CPU second)`` of ``episodes`` learning episodes."""
-    wall, cpu = time.perf_counter(), time.thread_time()
-    steps = learner.learn(env, episodes, backend=backend)["steps"].sum()
-    return steps / (time.perf_counter() - wall), steps / (time.thread_time() - cpu)
 
 
 def main(argv=None):
@@ -48,8 +40,8 @@ def main(argv=None):
         learner.learn(env, args.warmup, backend="compiled")
         generic, engine = [], []
         for _ in range(args.repeats):
-            generic.append(timed(learner, env, args.python_episodes, "python"))
-            engine.append(timed(learner, env, args.engine_episodes, "compiled"))
+            generic.append(learning_speed(learner, env, args.python_episodes, "python"))
+            engine.append(learning_speed(learner, env, args.engine_episodes, "compiled"))
         mean_steps = learner.learn(env, 200, backend="compiled")["steps"].mean()
         g, gc = (statistics.median(x) for x in zip(*generic))
         e, ec = (statistics.median(x) for x in zip(*engine))

@@ -13,9 +13,8 @@ The utile learners' times include their tests (every 100 episodes, in Python, bo
 
 import argparse
 import statistics
-import time
 
-from pursuit_bench.machine import machine, write_figures
+from pursuit_bench.machine import learning_speed, machine, write_figures
 from pursuit_env import close_to_coordinate, predator_prey_v0
 from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners, UtileCoordinationLearners
 
@@ -28,12 +27,6 @@ LEARNERS = {
     "utile": lambda env: UtileCoordinationLearners(env, seed=0),
     "utile-dep": lambda env: UtileCoordinationLearners(env, seed=0, criterion="dependence", min_gain=5.0),
 }
-
-
-def steps_per_second(learner, env, episodes, backend):
-    began = time.perf_counter()
-    stats = learner.learn(env, episodes, backend=backend)
-    return stats["steps"].sum() / (time.perf_counter() - began)
 
 
 def main(argv=None):
@@ -52,8 +45,8 @@ def main(argv=None):
         learner.learn(env, args.warmup, backend="compiled")
         generic, compiled = [], []
         for _ in range(args.repeats):
-            generic.append(steps_per_second(learner, env, args.python_episodes, "python"))
-            compiled.append(steps_per_second(learner, env, args.engine_episodes, "compiled"))
+            generic.append(learning_speed(learner, env, args.python_episodes, "python")[0])
+            compiled.append(learning_speed(learner, env, args.engine_episodes, "compiled")[0])
         g, c = statistics.median(generic), statistics.median(compiled)
         figures[name] = {"generic_steps_per_s": g, "engine_steps_per_s": c, "generic": generic, "engine": compiled}
         print(f"{name:10s} {g:16,.0f} {c:16,.0f} {c / g:7.1f}")

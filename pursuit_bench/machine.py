@@ -1,12 +1,24 @@
-"""What machine a benchmark ran on, for the figures in docs/performance.md."""
+"""What machine a benchmark ran on, and how fast a learner learned on it, for the figures in
+docs/performance.md."""
 
 import json
 import os
 import platform
 import sys
+import time
 from datetime import datetime, timezone
 
 import numpy as np
+
+
+def learning_speed(learner, env, episodes, backend):
+    """``(steps per wall second, steps per CPU second)`` of ``learner.learn(env, episodes,
+    backend=backend)``; a learning step is one env step plus one update, and the CPU second
+    is the calling thread's (``time.thread_time``: on a shared, loaded machine the wall
+    figure depends on the other jobs, the CPU figure much less)."""
+    wall, cpu = time.perf_counter(), time.thread_time()
+    steps = learner.learn(env, episodes, backend=backend)["steps"].sum()
+    return steps / (time.perf_counter() - wall), steps / (time.thread_time() - cpu)
 
 
 def cpu_model():

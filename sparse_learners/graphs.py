@@ -92,11 +92,10 @@ def _check_factors(factors, agents, n_actions, *, weights=False):
         needs = tuple(map(counts.get, group))  # None for an agent outside the component
         if group and np.shape(table) == needs and sorted(set(group)) == list(group):
             try:
-                ordered = np.all(~np.isnan(np.asarray(table, dtype=np.float64)))
-                bounded = weights or np.all(np.less(table, np.inf))
+                values = np.asarray(table, dtype=np.float64)
             except (TypeError, ValueError):
                 raise ValueError(f"factor {f}'s table {tuple(group)} is not numbers") from None
-            if not (ordered and bounded):
+            if not (~np.isnan(values) if weights else values < np.inf).all():  # NaN < inf is False too
                 raise ValueError(f"factor {f}'s table {tuple(group)} holds NaN" + ("" if weights else " or +inf"))
             continue
         outside = sorted({int(i) for i in group} - set(counts))
