@@ -29,6 +29,7 @@ from numba.core.errors import NumbaError
 from sparse_learners import engine, graphs, kernels
 from sparse_learners.learners import (_EXPLORATION, TabularLearners, _as_key, _checked_flag, _checked_key,
                                       shared_key_encoder, step_env)
+from sparse_learners.spaces import wrapper_name
 
 MAXIMISERS = ("auto", "exact", "max_plus")
 
@@ -39,7 +40,7 @@ class CoordinationGraphLearners(TabularLearners):
     Args:
         env: a PettingZoo ParallelEnv with Discrete action spaces and a global ``state()``.
         coordination: callable ``coordination(state) -> iterable of groups``; a group is an
-            iterable of at least two agents (names or indices). Agents in no group act on
+            iterable of at least two agents (names, else indices). Agents in no group act on
             their own rule. Evaluated once per state.
         context: where a rule's values are kept. ``None`` (default): the global state, one
             row per state a rule is active in (with the env's exact state protocol every
@@ -175,13 +176,15 @@ class CoordinationGraphLearners(TabularLearners):
         return sum(n * table.shape[1] for n, table in zip(self._n_rows, self._tables))
 
     def _normalised(self, group, where, smallest=2):
-        """``group`` (agent names or indices) as a group: distinct indices, ascending."""
+        """``group`` (agent names or indices) as a group: distinct indices, ascending. A member
+        that is an agent's name is that agent (names may be integers too), else an integer
+        is an index into :attr:`agents`."""
         indices = []
         for agent in group:
-            if isinstance(agent, Integral) and not isinstance(agent, bool) and 0 <= agent < len(self.agents):
-                indices.append(int(agent))
-            elif agent in self.agents:
+            if not isinstance(agent, bool) and agent in self.agents:
                 indices.append(self.agents.index(agent))
+            elif isinstance(agent, Integral) and not isinstance(agent, bool) and 0 <= agent < len(self.agents):
+                indices.append(int(agent))
             else:
                 raise ValueError(f"{where}: unknown agent {agent!r} in group {group!r}")
         normal = tuple(sorted(set(indices)))
@@ -488,17 +491,22 @@ class CoordinationGraphLearners(TabularLearners):
             raise ValueError(f'backend must be "auto", "compiled" or "python", got {backend!r}')
         if backend == "python":
             return None
-        model, why = self._engine_model(env.unwrapped)
+        model, why = self._engine_model(env)
         if model is None and backend == "compiled":
             raise ValueError(f"the compiled backend cannot run this learner: {why} (docs/learners.md, \"Coordination"
                              " graphs in the compiled engine\"); use backend='python'")
         return model
 
-    def _engine_model(self, base):
-        """``(model, None)`` if the engine can run this learner on ``base``'s compiled model,
+    def _engine_model(self, env):
+        """``(model, None)`` if the engine can run this learner on ``env``'s compiled model,
         else ``(None, the reason)``."""
+        base = env.unwrapped
         if not hasattr(base, "compiled_model"):
             return None, "the env offers no compiled_model()"
+        wrapper = wrapper_name(env)
+        if wrapper is not None:
+            return None, (f"it runs env.unwrapped's compiled model, which would skip the wrapper {wrapper}"
+                          " (pass env.unwrapped)")
         if not self._exact_contexts:
             return None, "the engine needs an exact context object (groups, count, index)"
         if self.key != "state" or self._custom_keys:

@@ -28,7 +28,7 @@ from gymnasium import spaces
 from numba.core.errors import NumbaError
 
 from sparse_learners import engine, kernels
-from sparse_learners.spaces import action_counts, has_state, key_encoder, parallel_env_checked
+from sparse_learners.spaces import action_counts, has_state, key_encoder, parallel_env_checked, wrapper_name
 
 FORMAT_VERSION = 1
 KEYS = ("state", "observations", "own_observation")
@@ -424,7 +424,11 @@ class TabularLearners:
         if backend == "compiled" and not available:
             raise ValueError("the compiled backend needs an env with the exact state protocol and compiled_model()"
                              ' (and key="state")')
-        if backend == "python" or not available:
+        wrapper = wrapper_name(env)
+        if backend == "compiled" and wrapper is not None:
+            raise ValueError(f"the compiled backend runs env.unwrapped's compiled model, which would skip the wrapper "
+                             f"{wrapper}; pass env.unwrapped, or use backend='python'")
+        if backend == "python" or not available or wrapper is not None:
             return None
         model = base.compiled_model()
         if model.n_states != len(self._index_row) or list(model.n_actions) != list(self.n_actions):
@@ -699,7 +703,7 @@ class TabularLearners:
         self._set_hyperparameters(h["alpha"], h["gamma"], h["temperature"], h["initial_q"], h["exploration"],
                                   h["epsilon"], h["shares"],
                                   h.get("greedy_ties", "random"))  # archives from before the option: random ties
-        self.agents = list(meta["agents"])
+        self.agents = [_json_tuples(agent) for agent in meta["agents"]]  # agent names may be tuples
         self.n_actions = np.array(meta["n_actions"], dtype=np.int64)
         self._action_starts = list(meta["action_starts"])
         self._exact = bool(meta["exact"])
@@ -865,6 +869,11 @@ def _as_key(x):
     if isinstance(x, (tuple, list)):
         return tuple(v for part in x for v in _as_key(part))
     return tuple(int(v) for v in np.ravel(x))
+
+
+def _json_tuples(x):
+    """``x`` read back from JSON, its lists (JSON's tuples) as tuples again."""
+    return tuple(_json_tuples(v) for v in x) if isinstance(x, list) else x
 
 
 def _check_number(name, value, low, high, *, low_open=False, high_open=False):

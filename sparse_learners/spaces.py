@@ -30,6 +30,13 @@ def has_state(env):
     return getattr(env, "state_space", None) is not None or getattr(env.unwrapped, "state_space", None) is not None
 
 
+def wrapper_name(env):
+    """The name of ``env``'s outermost wrapper, or ``None`` if ``env`` is ``env.unwrapped``.
+    The engine runs ``env.unwrapped.compiled_model()``, which would skip a wrapper's changes
+    (rewards, actions, observations), so it runs unwrapped envs only."""
+    return None if env is env.unwrapped else type(env).__name__
+
+
 def parallel_env_checked(env):
     """``env``, or a TypeError if it is no PettingZoo env, or an AEC env (naming PettingZoo's conversion)."""
     if not (hasattr(env, "possible_agents") and hasattr(env, "action_space") and hasattr(env, "unwrapped")):

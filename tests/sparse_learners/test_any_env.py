@@ -20,8 +20,8 @@ with warnings.catch_warnings():
     warnings.filterwarnings("ignore", "The old environment creation API", DeprecationWarning)
     from pettingzoo.classic import rps_v2
 
-from pursuit_env import predator_prey_v0
-from sparse_learners import IndependentLearners, MDPLearners, SparseTabularLearners
+from pursuit_env import GroupContexts, close_to_coordinate, coordinating_pairs, predator_prey_v0
+from sparse_learners import CoordinationGraphLearners, IndependentLearners, MDPLearners, SparseTabularLearners
 
 CYCLES = 15  # rps_v2's default episode length (truncation)
 
@@ -241,3 +241,44 @@ def test_agents_that_join_or_leave_at_different_times_are_refused():
                                            r"after 0 step\(s\) the env's live agents are \['agent_0'\]"):
         learner.learn(env, 1)
     assert learner.n_values == 0 and learner.episodes_trained == 0
+
+
+def zero_rewards(env):
+    """The pursuit game with every local reward and the global reward set to 0 (a wrapper of the tests' own)."""
+    from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+    class ZeroRewards(BaseParallelWrapper):
+        def step(self, actions):
+            observations, rewards, terminations, truncations, infos = super().step(actions)
+            infos = {agent: {**info, "global_reward": 0.0} for agent, info in infos.items()}
+            return observations, dict.fromkeys(rewards, 0.0), terminations, truncations, infos
+
+    return ZeroRewards(env)
+
+
+@pytest.mark.parametrize("make", [
+    lambda env: SparseTabularLearners(env, coordinated=close_to_coordinate, seed=0),
+    lambda env: CoordinationGraphLearners(env, coordination=coordinating_pairs, context=GroupContexts(2), seed=0),
+], ids=["sparse", "CG"])
+def test_a_wrapped_env_is_never_run_by_the_engine_which_would_skip_the_wrapper(make):
+    """The engine runs ``env.unwrapped``'s compiled model: on a wrapped env ``"auto"`` takes
+    the generic loop (the wrapper's zero rewards are learned) and ``"compiled"`` refuses,
+    naming the wrapper, before anything changes."""
+    wrapped = zero_rewards(predator_prey_v0.parallel_env())
+    learner = make(wrapped)
+    with pytest.raises(ValueError, match="would skip the wrapper ZeroRewards"):
+        learner.learn(wrapped, 3, backend="compiled")
+    with pytest.raises(ValueError, match="would skip the wrapper ZeroRewards"):
+        learner.evaluate(wrapped, episodes=3, backend="compiled")
+    assert learner.episodes_trained == 0
+    stats = learner.learn(wrapped, 3)  # "auto"
+    assert (stats["returns"] == 0.0).all()  # the wrapper's rewards, not the game's
+    assert all((t == 0.0).all() for t in tables(learner))  # from 0, only 0 rewards: the game's would show
+    twin = make(wrapped)
+    twin.learn(wrapped, 3, backend="python")
+    assert all(np.array_equal(a, b) for a, b in zip(tables(learner), tables(twin)))
+
+
+def tables(learner):
+    """A learner's value tables (sparse: joint and individual; CG: one per rule)."""
+    return learner._tables if hasattr(learner, "_tables") else (learner._joint_q, learner._ind_q)

@@ -13,7 +13,8 @@ import re
 
 import numpy as np
 import pytest
-from sparse_helpers import S, TableEnv, joint_dict, obs, tiny_env
+from gymnasium import spaces
+from sparse_helpers import S, SpacesEnv, TableEnv, joint_dict, obs, tiny_env
 
 from pursuit_env import GroupContexts, PredatorPreyEnv, coordinating_pairs
 from sparse_learners import CoordinationGraphLearners
@@ -379,3 +380,42 @@ def test_none_and_numpy_keys_of_a_custom_encoder_save_and_load(tmp_path):
             mine, theirs = cg.values(obs(cg, k), S(k)), loaded.values(obs(loaded, k), S(k))
             assert mine.keys() == theirs.keys() and all(mine[g].tobytes() == theirs[g].tobytes() for g in mine)
         assert loaded.n_values == cg.n_values
+
+
+def named_env(names):
+    """A :class:`SpacesEnv` of one-cell states whose agents are called ``names``."""
+    env = SpacesEnv(spaces.MultiDiscrete([3]), [spaces.Discrete(2), spaces.Discrete(3), spaces.Discrete(4)])
+    env.possible_agents = list(names)
+    env.action_spaces = dict(zip(names, env.action_spaces.values()))
+    env.observation_spaces = dict(zip(names, env.observation_spaces.values()))
+    return env
+
+
+def test_integer_agent_names_are_names_before_indices():
+    """With agents named 2, 0 and 1, the group (2, 0) is the agents *named* 2 and 0 (positions
+    0 and 1, 2 x 3 joint actions), not positions 2 and 0; 5 is no name and no position."""
+    env = named_env([2, 0, 1])
+    learner = CoordinationGraphLearners(env, coordination=lambda state: [(2, 0)], seed=0)
+    values = learner.values({2: S(0), 0: S(0), 1: S(0)}, S(0))
+    assert {group: table.shape for group, table in values.items()} == {(2, 0): (2, 3), (1,): (4,)}
+    wrong = CoordinationGraphLearners(env, coordination=lambda state: [(2, 5)], seed=0)
+    with pytest.raises(ValueError, match="unknown agent 5"):
+        wrong.values({2: S(0), 0: S(0), 1: S(0)}, S(0))
+
+
+def test_tuple_agent_names_survive_save_and_load(tmp_path):
+    """JSON has no tuples: the archive's agent names come back as the env's tuples."""
+    names = [(0, "red"), (1, "blue"), (2, "green")]
+    env = named_env(names)
+    learner = CoordinationGraphLearners(env, coordination=lambda state: [((0, "red"), (2, "green"))], seed=0)
+    observations = dict.fromkeys(names, S(1))
+    actions = {names[0]: 1, names[1]: 2, names[2]: 3}
+    learner.update(observations, S(1), actions, dict.fromkeys(names, 1.0), observations, S(1), terminated=True)
+    learner.save(tmp_path / "named.npz")
+    loaded = CoordinationGraphLearners.load(tmp_path / "named.npz", coordination=learner.coordination)
+    assert loaded.agents == names
+    assert loaded.act(observations, S(1)) == learner.act(observations, S(1))
+    saved, restored = learner.values(observations, S(1)), loaded.values(observations, S(1))
+    assert list(restored) == list(saved) == [((0, "red"), (2, "green")), ((1, "blue"),)]
+    assert all(np.array_equal(restored[group], saved[group]) for group in saved)
+    assert saved[((0, "red"), (2, "green"))][1, 3] != 0.0  # the update is in the tables compared
