@@ -27,7 +27,7 @@ import numpy as np
 from numba.core.errors import NumbaError
 
 from sparse_learners import engine, graphs, kernels
-from sparse_learners.learners import (_EXPLORATION, TabularLearners, _as_key, _checked_flag, _checked_key,
+from sparse_learners.learners import (_EXPLORATION, TabularLearners, _as_key, _checked_flag, _checked_key, encoded,
                                       shared_key_encoder, step_env)
 from sparse_learners.spaces import wrapper_name
 
@@ -248,7 +248,7 @@ class CoordinationGraphLearners(TabularLearners):
         """``(key, groups, contexts)`` of ``state``: its key, its groups (see
         :meth:`_situations_of`) and their contexts (:meth:`_context_of`); groups and contexts
         None if its situation is known. Adds nothing."""
-        key = self._encode_state(state)
+        key = encoded(self._encode_state, state, "state" if self.key == "state" else "joint observation")
         if key in self._situations:
             return key, None, None
         if self._known_states is not None and key not in self._known_states:

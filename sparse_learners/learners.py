@@ -17,6 +17,7 @@ If the env also offers ``compiled_model()`` (see :mod:`sparse_learners.engine`),
 and ``evaluate`` run in the compiled engine.
 """
 
+import contextlib
 import copy
 import json
 import math
@@ -24,8 +25,8 @@ import zipfile
 from numbers import Integral, Real
 
 import numpy as np
-from gymnasium import spaces
 from numba.core.errors import NumbaError
+from pettingzoo import AECEnv, ParallelEnv
 
 from sparse_learners import engine, kernels
 from sparse_learners.spaces import action_counts, has_state, key_encoder, parallel_env_checked, wrapper_name
@@ -228,7 +229,7 @@ class TabularLearners:
         if self._observation_keys:
             for i, agent in enumerate(self.agents):
                 rows = self._obs_rows[i]
-                key = self._encode_observation[i](observations[agent])
+                key = encoded(self._encode_observation[i], observations[agent], f"observation of {agent}")
                 row = rows.get(key)
                 if row is None:
                     row = rows[key] = len(rows)
@@ -236,7 +237,7 @@ class TabularLearners:
                 ind_rows[i] = row
             return False, 0
         subject = self._subject(observations, state)
-        key = self._encode_state(subject)
+        key = encoded(self._encode_state, subject, "state" if self.key == "state" else "joint observation")
         found = self._rows.get(key)
         if found is None:
             if self._exact:
@@ -246,6 +247,28 @@ class TabularLearners:
         coordinated, row = found
         ind_rows.fill(row)
         return coordinated, row
+
+    @contextlib.contextmanager
+    def _rows_removed_on_error(self):
+        """Rows added inside the block are removed again if it raises, so a refused call
+        changes nothing (the tables' spare capacity stays, holding ``initial_q``)."""
+        n_keys, n_joint, n_ind = len(self._rows), self._n_joint_rows, self._n_ind_rows
+        n_own = [len(rows) for rows in self._obs_rows]
+        try:
+            yield
+        except BaseException:
+            for key in list(self._rows)[n_keys:]:
+                del self._rows[key]
+            for rows, n in zip(self._obs_rows, n_own):
+                for key in list(rows)[n:]:
+                    del rows[key]
+            self._n_joint_rows, self._n_ind_rows = n_joint, n_ind
+            self._rows_removed(n_ind)
+            raise
+
+    def _rows_removed(self, n_ind):
+        """Called when :meth:`_rows_removed_on_error` takes rows back, the individual rows
+        ``n_ind ..``; a no-op here."""
 
     def _subject(self, observations, state):
         """What a key shared by all agents is made of: ``state`` (``key="state"``) or the
@@ -263,7 +286,8 @@ class TabularLearners:
         ``state()``, needed only with ``key="state"``."""
         self._check_agents(observations)
         ind_rows = np.empty(len(self.agents), dtype=np.int64)
-        coordinated, row = self._situation(observations, state, ind_rows)
+        with self._rows_removed_on_error():
+            coordinated, row = self._situation(observations, state, ind_rows)
         actions = np.empty(len(self.agents), dtype=np.int64)
         mode = _EXPLORATION[self.exploration] if explore else kernels.GREEDY
         kernels.select(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, ind_rows,
@@ -279,7 +303,8 @@ class TabularLearners:
         """
         self._check_agents(observations)
         ind_rows = np.empty(len(self.agents), dtype=np.int64)
-        coordinated, row = self._situation(observations, state, ind_rows)
+        with self._rows_removed_on_error():
+            coordinated, row = self._situation(observations, state, ind_rows)
         if coordinated:
             return {"joint": self._joint_q[row].reshape(tuple(self.n_actions)).copy()}
         return {agent: self._ind_q[ind_rows[i], i, : self.n_actions[i]].copy() for i, agent in enumerate(self.agents)}
@@ -297,13 +322,14 @@ class TabularLearners:
         terminated = _checked_flag("terminated", terminated)
         rows = np.empty(len(self.agents), dtype=np.int64)
         next_rows = np.empty(len(self.agents), dtype=np.int64)
-        coordinated, row = self._situation(observations, state, rows)
-        if terminated:
-            # No bootstrap, and no lookup (as in the loops): a terminal configuration need not be a state.
-            next_coordinated, next_row = False, 0
-            next_rows[:] = rows
-        else:
-            next_coordinated, next_row = self._situation(next_observations, next_state, next_rows)
+        with self._rows_removed_on_error():  # a refused next state takes back the state's new row
+            coordinated, row = self._situation(observations, state, rows)
+            if terminated:
+                # No bootstrap, and no lookup (as in the loops): a terminal configuration need not be a state.
+                next_coordinated, next_row = False, 0
+                next_rows[:] = rows
+            else:
+                next_coordinated, next_row = self._situation(next_observations, next_state, next_rows)
         kernels.update(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, rows, action_array,
                        reward_array, float(global_reward), next_coordinated, next_row, next_rows, bool(terminated),
                        self.alpha, self.gamma, kernels.SHARE_SCHEMES[self.shares], self.temperature, self._scratch)
@@ -810,7 +836,9 @@ def _checked_key(key, env, joint_values):
     if key not in KEYS:
         raise ValueError(f"key must be one of {list(KEYS)}, got {key!r}")
     if key == "state" and not has_state(env):
-        raise ValueError(f'key="state" needs env.state() and env.state_space, which {_env_name(env)} does not offer; '
+        own_state = getattr(type(env.unwrapped), "state", AECEnv.state) not in (AECEnv.state, ParallelEnv.state)
+        offers = "offers state() but no state_space" if own_state else "does not offer them"
+        raise ValueError(f'key="state" needs env.state() and env.state_space; {_env_name(env)} {offers}: '
                          'use key="observations" (the tuple of all agents\' observations: the state of a fully '
                          'observed game)')
     if key == "own_observation" and joint_values:
@@ -843,7 +871,17 @@ def shared_key_encoder(env, key, agents):
     of the ``agents``' observations (``key="observations"``)."""
     if key == "state":
         return key_encoder(_state_space(env), "state")
-    return key_encoder(spaces.Tuple([env.observation_space(agent) for agent in agents]), "joint observation")
+    parts = [key_encoder(env.observation_space(agent), f"observation of {agent}") for agent in agents]
+    return lambda observations: tuple(v for part, x in zip(parts, observations) for v in part(x))
+
+
+def encoded(encode, value, what):
+    """``encode(value)``: a table key; an encoder's TypeError or ValueError again, naming ``what``."""
+    try:
+        return encode(value)
+    except (TypeError, ValueError) as error:
+        kind = TypeError if isinstance(error, TypeError) else ValueError
+        raise kind(f"cannot key the tables on {what} {value!r}: {error}") from error
 
 
 def _state_space(env):

@@ -6,21 +6,22 @@ from gymnasium import spaces
 def key_encoder(space, what):
     """A function mapping elements of ``space`` to hashable keys (tuples of ints).
 
-    Supports ``Discrete``, ``MultiDiscrete``, ``Box`` of an integer dtype and ``Tuple`` of
-    them; anything else (a ``Box`` of floats, ``Dict``, ...) raises a ``TypeError`` naming
-    ``what``, the space and the fixes.
+    Supports ``Discrete``, ``MultiDiscrete``, ``MultiBinary``, ``Box`` of an integer dtype
+    and ``Tuple`` of them; anything else (a ``Box`` of floats, ``Dict``, ...) raises a
+    ``TypeError`` naming ``what``, the space and the fixes.
     """
     if isinstance(space, spaces.Discrete):
         return lambda x: (int(x),)
-    if isinstance(space, spaces.MultiDiscrete) or (isinstance(space, spaces.Box) and space.dtype.kind in "iu"):
+    if isinstance(space, (spaces.MultiDiscrete, spaces.MultiBinary)) or (
+            isinstance(space, spaces.Box) and space.dtype.kind in "iu"):
         return lambda x: tuple(x.ravel().tolist()) if hasattr(x, "ravel") else tuple(int(v) for v in x)
     if isinstance(space, spaces.Tuple):
         parts = [key_encoder(sub, what) for sub in space.spaces]
         return lambda x: tuple(v for part, sub in zip(parts, x) for v in part(sub))
-    kind = "a Box of floats, not discrete" if isinstance(space, spaces.Box) else "not discrete"
+    kind = "a Box of floats, not discrete" if isinstance(space, spaces.Box) else "not supported"
     raise TypeError(
-        f"{what} space {space!r} is {kind}: tabular learners key their tables on Discrete, MultiDiscrete or "
-        f"integer Box spaces (or Tuples of them); use the env's discrete observation format if it has one, or pass "
+        f"{what} space {space!r} is {kind}: tabular learners key their tables on Discrete, MultiDiscrete, "
+        f"MultiBinary or integer Box spaces (or Tuples of them); use the env's discrete observation format if it has one, or pass "
         f"an encoder returning a tuple of ints (state_encoder=, or observation_encoders= per agent)"
     )
 

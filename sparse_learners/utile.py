@@ -31,7 +31,8 @@ import numpy as np
 from gymnasium import spaces
 
 from sparse_learners import kernels
-from sparse_learners.learners import TabularLearners, _as_key, _check_count, _check_number, _state_space
+from sparse_learners.learners import (TabularLearners, _as_key, _check_count, _check_number, _state_space,
+                                      shared_key_encoder)
 from sparse_learners.spaces import key_encoder
 
 
@@ -222,7 +223,8 @@ class UtileCoordinationLearners(TabularLearners):
         b)``; ``count`` is a weight once ``window`` is reached; ``variance`` nan below 2)."""
         self._check_agents(observations)
         rows = np.empty(len(self.agents), dtype=np.int64)
-        coordinated, row = self._situation(observations, state, rows)
+        with self._rows_removed_on_error():
+            coordinated, row = self._situation(observations, state, rows)
         if coordinated:
             return None
         shape = tuple(self.n_actions)
@@ -236,6 +238,9 @@ class UtileCoordinationLearners(TabularLearners):
         coordinated, row = super()._add_state(key, state)
         self._ind_keys.append(key)  # every new state starts uncoordinated
         return coordinated, row
+
+    def _rows_removed(self, n_ind):
+        del self._ind_keys[n_ind:]
 
     def _grow(self):
         super()._grow()
@@ -256,7 +261,7 @@ class UtileCoordinationLearners(TabularLearners):
     def coordinated_states(self):
         """The states made coordinated so far, as a :class:`CoordinatedStates` predicate."""
         return CoordinatedStates([key for key, (c, _) in self._rows.items() if c], self._state_space,
-                                 self._encode_state)
+                                 self._encode_state, key=self.key)
 
     def test_coordination(self):
         """Test every uncoordinated state now (see :func:`coordination_test`) and coordinate
@@ -413,14 +418,18 @@ class CoordinatedStates:
     """A set of global states, and the predicate ``state -> bool`` that tests membership.
 
     Pass it as ``SparseTabularLearners(env, coordinated=states)`` (with the learner's
-    ``key``). States are held as keys (tuples of ints: what the learner's key encoder makes of
-    ``env.state()``, or of the tuple of observations with ``key="observations"``). Iterating
+    ``key``, which the set records: ``"state"`` or ``"observations"``). States are held as keys
+    (tuples of ints: what the learner's key encoder makes of ``env.state()``, or of the tuple
+    of observations with ``key="observations"``). Iterating
     yields the states in key order, decoded for ``Discrete`` (an int) and ``MultiDiscrete``
     (an int64 array of the space's shape) state spaces, else as keys.
     """
 
-    def __init__(self, keys, state_space=None, state_encoder=None):
-        self._keys = frozenset(tuple(int(v) for v in key) for key in keys)
+    def __init__(self, keys, state_space=None, state_encoder=None, *, key="state"):
+        if key not in ("state", "observations"):
+            raise ValueError(f'key must be "state" or "observations", got {key!r}')
+        self.key = key
+        self._keys = frozenset(tuple(int(v) for v in k) for k in keys)
         self._space = state_space
         if state_encoder is not None:
             self._encode = state_encoder
@@ -460,14 +469,15 @@ class CoordinatedStates:
         width = len(keys[0]) if keys else 0
         if any(len(k) != width for k in keys):
             raise ValueError("keys of different lengths cannot be saved as one array")
-        meta = {"format_version": STATES_FORMAT_VERSION, "class": type(self).__name__}
+        meta = {"format_version": STATES_FORMAT_VERSION, "class": type(self).__name__, "key": self.key}
         with open(path, "wb") as f:
             np.savez(f, meta=np.array(json.dumps(meta)), keys=np.array(keys, dtype=np.int64).reshape(len(keys), width))
 
     @classmethod
     def load(cls, path, env=None, *, state_encoder=None):
         """Read a set written by :meth:`save`; ``env`` gives the state space (for the
-        predicate's encoding and the decoded states). ``ValueError`` on a bad file."""
+        predicate's encoding and the decoded states), or for a set of ``key="observations"``
+        the agents' observation spaces. ``ValueError`` on a bad file."""
         try:
             with np.load(path, allow_pickle=False) as archive:
                 meta = json.loads(str(archive["meta"]))
@@ -480,7 +490,15 @@ class CoordinatedStates:
             raise ValueError(f"{path}: not a {cls.__name__} archive of format {STATES_FORMAT_VERSION}")
         if keys.ndim != 2 or keys.dtype.kind not in "iu":
             raise ValueError(f"{path}: keys must be a 2-D integer array, got {keys.dtype} {keys.shape}")
-        return cls([tuple(k) for k in keys.tolist()], None if env is None else _state_space(env), state_encoder)
+        key = meta.get("key", "state")  # archives from before the key was recorded hold states
+        if key not in ("state", "observations"):
+            raise ValueError(f"{path}: unknown key {key!r}")
+        space = None
+        if env is not None and key == "state":
+            space = _state_space(env)
+        elif env is not None and state_encoder is None:
+            state_encoder = shared_key_encoder(env, key, list(env.possible_agents))
+        return cls([tuple(k) for k in keys.tolist()], space, state_encoder, key=key)
 
 
 def _uncoordinated(state):

@@ -182,8 +182,8 @@ def test_mdp_learners_keyed_on_observations_find_the_optimum_of_a_game_without_s
 
 
 def test_state_keys_on_an_env_without_state():
-    with pytest.raises(ValueError, match=r'key="state" needs env.state\(\) and env.state_space, which rps_v2 does '
-                                         r'not offer; use key="observations"'):
+    with pytest.raises(ValueError, match=r'key="state" needs env.state\(\) and env.state_space; rps_v2 does '
+                                         r'not offer them: use key="observations"'):
         MDPLearners(rps_v2.parallel_env(), key="state")
 
 
@@ -197,8 +197,8 @@ def test_own_observation_keys_only_for_independent_learners():
 @pytest.mark.parametrize("cls", [IndependentLearners, MDPLearners])
 def test_box_of_floats_observations_are_refused_naming_the_fix(cls):
     env = predator_prey_v0.parallel_env(observation_format="box")
-    with pytest.raises(TypeError, match=r"joint observation space Box\(0\.0, 9\.0, \(4,\), float32\) is a Box of floats, "
-                                        r"not discrete.*discrete observation format"):
+    with pytest.raises(TypeError, match=r"observation of predator_0 space Box\(0\.0, 9\.0, \(4,\), float32\) is a Box of "
+                                        r"floats, not discrete.*discrete observation format"):
         cls(env, key="observations")
     cls(env)  # the default key is the state, which stays MultiDiscrete in the box format
 

@@ -147,14 +147,15 @@ def test_raising_predicate_in_update_changes_nothing(trained_learner):
         learner.values(obs(learner, 3), S(3))
 
 
-def test_raising_predicate_for_the_next_of_a_new_state_updates_no_value(trained_learner):
-    """The first state is new (state 1), the next one raises: no existing value changes and
-    no value is updated (the new state may be registered, with initial values only)."""
+def test_raising_predicate_for_the_next_of_a_new_state_adds_no_row(trained_learner):
+    """The first state is new (state 1), the next one raises: the row state 1 got is taken
+    back, and no value changes (the tables' spare capacity may have grown, at initial_q)."""
     learner = trained_learner
     snap = Snapshot(learner)
     with pytest.raises(RuntimeError, match=r"on state array\(\[3\]\)"):
         learner.update(obs(learner, 1), S(1), {"agent_0": 1, "agent_1": 2}, {"agent_0": 1.0, "agent_1": 1.0},
                        obs(learner, 3), S(3), terminated=False)
+    assert learner.n_values == snap.n_values and (1,) not in learner._rows
     n = len(snap.ind)
     assert np.array_equal(learner._joint_q[: len(snap.joint)], snap.joint)
     assert np.array_equal(learner._ind_q[:n], snap.ind)
@@ -162,6 +163,50 @@ def test_raising_predicate_for_the_next_of_a_new_state_updates_no_value(trained_
     assert (learner._joint_q[len(snap.joint):] == learner.initial_q).all()
     assert learner.values(obs(learner, 1), S(1)).keys() == {"agent_0", "agent_1"}
     assert all((v == learner.initial_q).all() for v in learner.values(obs(learner, 1), S(1)).values())
+
+
+def test_an_own_observation_encoder_that_raises_is_named_and_adds_no_row():
+    """With observation keys the first agent's new key gets a row before the second agent's
+    encoder runs: its ValueError names the agent and the value, and that row is taken back."""
+    def refusing_3(x):
+        if int(x[0]) == 3:
+            raise ValueError("bad obs")
+        return (int(x[0]),)
+
+    learner = IndependentLearners(tiny_env(), key="own_observation", observation_encoders=[lambda x: (int(x[0]),),
+                                                                                           refusing_3])
+    learner.values(obs(learner, 0))
+    before = learner.n_values
+    with pytest.raises(ValueError, match=r"cannot key the tables on observation of agent_1 array\(\[3\]\): bad obs"):
+        learner.act(obs(learner, 3))
+    assert learner.n_values == before and [len(rows) for rows in learner._obs_rows] == [1, 1]
+
+
+def test_a_discrete_observation_sent_as_an_array_names_the_agent():
+    env = SpacesEnv(spaces.Discrete(4), [spaces.Discrete(2), spaces.Discrete(3)])
+    learner = IndependentLearners(env, key="own_observation")
+    with pytest.raises(TypeError, match=r"cannot key the tables on observation of agent_0 array\(\[1\]\)"):
+        learner.act({"agent_0": np.array([1]), "agent_1": 2})
+    assert learner.n_values == 0
+    assert learner.act({"agent_0": 1, "agent_1": 2}).keys() == {"agent_0", "agent_1"}
+
+
+def test_multibinary_observations_are_keys():
+    env = SpacesEnv(spaces.MultiBinary(3), [spaces.Discrete(2), spaces.Discrete(3)])
+    learner = MDPLearners(env, key="observations")
+    observations = {"agent_0": np.array([1, 0, 1], dtype=np.int8), "agent_1": np.array([0, 0, 1], dtype=np.int8)}
+    learner.values(observations)
+    assert list(learner._rows) == [(1, 0, 1, 0, 0, 1)] and learner.n_values == 6
+
+
+def test_key_state_names_what_the_env_lacks():
+    class StateButNoSpace(SpacesEnv):
+        def state(self):
+            return np.array([0])
+
+    env = StateButNoSpace(None, [spaces.Discrete(2), spaces.Discrete(3)], [spaces.Discrete(4)] * 2)
+    with pytest.raises(ValueError, match=r"spaces_env_v0 offers state\(\) but no state_space"):
+        MDPLearners(env, key="state")
 
 
 def test_raising_predicate_during_learn_names_the_state():

@@ -247,7 +247,7 @@ def test_bad_calls_raise():
     assert learner.episodes_trained == 0
 
 
-def test_observation_keys_learn_the_same_set_and_serve_sparse_learners():
+def test_observation_keys_learn_the_same_set_and_serve_sparse_learners(tmp_path):
     env = walk_env()
     by_state = UtileCoordinationLearners(env, **LEARNED)
     by_state.learn(env, 400)
@@ -256,6 +256,16 @@ def test_observation_keys_learn_the_same_set_and_serve_sparse_learners():
     # the key is the tuple of both observations (each the state): same learning, doubled keys
     assert learner.coordinated_states().keys() == [k + k for k in by_state.coordinated_states().keys()]
     sparse = SparseTabularLearners(env, key="observations", coordinated=learner.coordinated_states())
+    for k in range(16):
+        assert ("joint" in sparse.values(obs(sparse, k))) == ((k,) in by_state.coordinated_states().keys())
+    # The set records its key, and loads on an env without state(), where observations are the key.
+    learner.coordinated_states().save(tmp_path / "states.npz")
+    stateless = walk_env()
+    stateless.state_space = None
+    loaded = CoordinatedStates.load(tmp_path / "states.npz", stateless)
+    assert loaded.key == "observations" and loaded.keys() == learner.coordinated_states().keys()
+    sparse = SparseTabularLearners(stateless, coordinated=loaded)
+    assert sparse.key == "observations"
     for k in range(16):
         assert ("joint" in sparse.values(obs(sparse, k))) == ((k,) in by_state.coordinated_states().keys())
 
