@@ -19,6 +19,7 @@ are a shortened protocol that fits 15 minutes on 2 cores, not the paper's.
 """
 
 import argparse
+import signal
 import sys
 import time
 from importlib import metadata
@@ -26,7 +27,7 @@ from pathlib import Path
 
 from pursuit_bench import protocol as protocol_module
 from pursuit_bench import scaling as scaling_module
-from pursuit_bench.runner import BenchError, check_out, check_ray, run_all, write_atomic
+from pursuit_bench.runner import BenchError, check_ours, check_out, check_ray, run_all, write_atomic
 
 
 class _Formatter(argparse.HelpFormatter):
@@ -42,13 +43,16 @@ class _Parser(argparse.ArgumentParser):
         raise BenchError(message)
 
 
+_MOST = 10**12  # beyond any run's counts, and within the int64 arrays they are kept in
+
+
 def _positive(text):
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    if not 1 <= value <= _MOST:
+        raise argparse.ArgumentTypeError(f"expected a positive integer up to 10^12, got {value}")
     return value
 
 
@@ -328,24 +332,70 @@ def sensitivity(args, variants):
     print(table, end="")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is: finished runs kept, runs in progress dropped."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv=None):
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        args = _parser().parse_args(argv)
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+_NUMBER_LISTS = ("--initial-q", "--utile-significance", "--utile-min-gain")
+
+
+def _negative_lists_joined(argv):
+    """``argv`` with ``--initial-q -10,10`` as ``--initial-q=-10,10``: argparse takes a value
+    that starts with ``-`` for an option unless it is one negative number."""
+    joined = []
+    for token in argv:
+        previous = joined[-1] if joined else None
+        if previous in _NUMBER_LISTS and isinstance(token, str) and token.startswith("-"):
+            try:
+                _floats(token)
+            except argparse.ArgumentTypeError:
+                pass
+            else:
+                joined[-1] = f"{previous}={token}"
+                continue
+        joined.append(token)
+    return joined
+
+
+def _main(argv):
+    try:
+        args = _parser().parse_args(_negative_lists_joined(sys.argv[1:] if argv is None else list(argv)))
         # Every argument is checked before anything starts or is written.
         if args.ray_address is not None and args.backend != "ray":
             raise BenchError("--ray-address is the Ray cluster of --backend ray; add --backend ray")
+        if args.workers is not None and args.backend == "ray":
+            raise BenchError("--workers is the number of local threads; --backend ray runs as many tasks as the"
+                             " cluster has cores")
         if args.command == "scaling":
             protocol = _scaling_protocol(args)
             if args.backend == "ray":
                 check_ray(args.ray_address)
+                signal.signal(signal.SIGTERM, _terminate)  # ray.init installs its own, which dumps a stack
             check_out(args.out, protocol)
+            check_ours(args.out)
             scaling(args, protocol)
             return 0
         variants = {"": _protocol(args)} if args.command == "reproduce" else sensitivity_variants(args)
         if args.backend == "ray":
             check_ray(args.ray_address)
-        for name, protocol in variants.items():
-            check_out(args.out / name, protocol)  # every setting's --out before any runs
+            signal.signal(signal.SIGTERM, _terminate)  # ray.init installs its own, which dumps a stack
+        for name, protocol in variants.items():  # every setting's --out before any runs
+            check_out(args.out / name, protocol)
+            check_ours(args.out / name)
+        if args.command == "sensitivity":
+            check_ours(args.out, reports=("sensitivity.md",))
         if args.command == "reproduce":
             reproduce(args, variants[""], args.out)
         else:
@@ -353,9 +403,18 @@ def main(argv=None):
     except BenchError as error:
         print(f"pursuit-bench: error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         print("pursuit-bench: interrupted; finished runs are kept, rerun to resume", file=sys.stderr)
-        return 130
+        return 143 if isinstance(interrupt, Terminated) else 130
+    except OSError as error:  # a full disk, say, while results are written: the finished runs are kept
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"pursuit-bench: error: {where}{error.strerror or error}; finished runs are kept, rerun to resume",
+              file=sys.stderr)
+        return 1
+    except MemoryError:
+        print("pursuit-bench: error: out of memory (docs/scaling.md gives each method's table sizes); finished runs"
+              " are kept, rerun to resume", file=sys.stderr)
+        return 1
     return 0
 
 

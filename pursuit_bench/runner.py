@@ -35,6 +35,8 @@ def check_out(out, protocol):
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BenchError(f"--out {out}: exists and is not a directory")
+    if (out / "runs").exists() and not (out / "runs").is_dir():
+        raise BenchError(f"--out {out}: its runs exists and is not a directory")
     stored = out / "protocol.json"
     if not stored.exists():
         return
@@ -52,6 +54,30 @@ def check_out(out, protocol):
             f"--out {out} holds results of different arguments ({', '.join(differing) or 'unreadable protocol.json'});"
             " use another --out or delete it"
         )
+
+
+def check_ours(out, reports=()):
+    """Refuse an existing ``out`` that is not pursuit-bench's: one with no ``protocol.json``
+    that holds more than hidden files and an empty ``runs`` (what an interrupted
+    :func:`prepare_out` may leave), or, given ``reports`` (the files sensitivity writes beside
+    its settings), more than those and directories that pass this test (reads only)."""
+    out = Path(out)
+    if out.is_dir() and not _is_ours(out, reports):
+        raise BenchError(f"--out {out} is not empty and holds no protocol.json of pursuit-bench; use a new or"
+                         " empty directory")
+
+
+def _is_ours(out, reports):
+    if (out / "protocol.json").exists():
+        return True
+    for entry in out.iterdir():
+        if entry.name.startswith(".") or entry.name in reports:
+            continue
+        if entry.name == "runs" and entry.is_dir() and all(p.name.startswith(".") for p in entry.iterdir()):
+            continue
+        if not (reports and entry.is_dir() and _is_ours(entry, ())):  # sensitivity: a setting's directory
+            return False
+    return True
 
 
 def prepare_out(out, protocol):

@@ -209,8 +209,9 @@ def run(protocol, method, n, run_index):
 # -- report: scaling.csv, scaling.json, scaling.md, scaling.png --
 LABELS = {"IL": "Independent learners", "CG": "Coordination graph", "MDP": "MDP learners", "manual": "Manual policy"}
 COLORS = {"IL": "tab:orange", "CG": "tab:blue", "MDP": "tab:green", "manual": "tab:gray"}
+# Results only, so that equal arguments write equal bytes; the runs' times are in scaling.json.
 CSV_FIELDS = ("method", "n_predators", "runs", "final_capture_time", "ci95_low", "ci95_high", "n_values",
-              "table_bytes", "capped_final_evaluation", "mean_run_wall_time_s", "status")
+              "table_bytes", "capped_final_evaluation", "status")
 
 
 def _is_paper_protocol(protocol):

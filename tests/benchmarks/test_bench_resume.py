@@ -67,6 +67,13 @@ def test_an_unreadable_run_file_is_recomputed(baseline_dir, baseline_copy, calls
     assert (baseline_copy / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()
 
 
+def wait_for(path, timeout=60):
+    """Until ``path`` exists (at most ``timeout`` seconds)."""
+    deadline = time.monotonic() + timeout
+    while not path.exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
 def test_interruption_keeps_the_finished_run_and_a_rerun_completes(baseline_dir, tmp_path, monkeypatch, capsys):
     out = tmp_path / "out"
     first = out / "runs" / "IL-0.npz"
@@ -77,10 +84,7 @@ def test_interruption_keeps_the_finished_run_and_a_rerun_completes(baseline_dir,
         started.append((method, run_index))
         if len(started) == 1:
             return real(protocol, method, run_index)
-        # Interrupt only once the first finished run has been stored.
-        deadline = time.monotonic() + 60
-        while not first.exists() and time.monotonic() < deadline:
-            time.sleep(0.01)
+        wait_for(first)  # interrupt only once the first finished run has been stored
         raise KeyboardInterrupt
 
     monkeypatch.setattr(protocol_module, "run", interrupted)
@@ -233,3 +237,54 @@ def test_results_from_before_greedy_ties_are_refused_for_first_index_ties(baseli
     assert bench("sensitivity", *SMALL, "--greedy-ties", "first", "--out", out) == 2
     assert "different arguments (greedy_ties)" in one_error_line(capsys.readouterr().err)
     assert snapshot(out) == before
+
+
+def test_sigterm_is_an_interrupt_too(baseline_dir, tmp_path, monkeypatch, capsys):
+    """SIGTERM (a job scheduler's stop, ``timeout``) is taken as Ctrl-C: the run in progress is
+    kept when it finishes, exit status 143, no temporary file left; a rerun completes the study."""
+    out = tmp_path / "out"
+    first = out / "runs" / "IL-0.npz"
+    real = protocol_module.run
+    started = []
+
+    def terminated(protocol, method, run_index):
+        started.append((method, run_index))
+        if len(started) == 2:
+            wait_for(first)  # once the first finished run has been stored
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
+            time.sleep(0.5)
+        return real(protocol, method, run_index)
+
+    monkeypatch.setattr(protocol_module, "run", terminated)
+    assert bench("reproduce", *SMALL, "--workers", "1", "--out", out) == 143
+    assert "interrupted; finished runs are kept" in capsys.readouterr().err
+    assert started == [("IL", 0), ("IL", 1)]
+    assert sorted(p.name for p in out.rglob("*")) == ["IL-0.npz", "IL-1.npz", "protocol.json", "runs"]
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # main() put the handler back
+    monkeypatch.setattr(protocol_module, "run", real)
+    assert bench("reproduce", *SMALL, "--workers", "1", "--out", out) == 0
+    assert (out / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()
+
+
+def test_a_full_disk_is_one_line_and_keeps_the_finished_runs(baseline_dir, tmp_path, monkeypatch, capsys):
+    import errno
+
+    from pursuit_bench import runner
+
+    out = tmp_path / "out"
+    real, saved = runner.save_run, []
+
+    def filling(runs_dir, result):
+        if saved:
+            raise OSError(errno.ENOSPC, "No space left on device", str(runs_dir / "next.npz"))
+        saved.append(result["method"])
+        real(runs_dir, result)
+
+    monkeypatch.setattr(runner, "save_run", filling)
+    assert bench("reproduce", *SMALL, "--workers", "1", "--out", out) == 1
+    line = one_error_line(capsys.readouterr().err)
+    assert "next.npz: No space left on device; finished runs are kept" in line
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["IL-0.npz"]
+    monkeypatch.setattr(runner, "save_run", real)
+    assert bench("reproduce", *SMALL, "--workers", "1", "--out", out) == 0
+    assert (out / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()

@@ -76,8 +76,9 @@ def test_rerun_resumes_and_recomputes_only_the_missing_run(tiny_dir, tmp_path, c
     (copy / "runs" / "CG-n3-1.npz").unlink()
     assert bench("scaling", *TINY, "--workers", "2", "--out", copy) == 0
     assert calls == [("CG", 3, 1)]
-    # Same seeds, same run: every field but the runs' wall times is as before.
+    # Same seeds, same run: every field but the runs' wall times is as before, and the csv, byte for byte.
     assert _rows_without_times(copy) == _rows_without_times(tiny_dir)
+    assert (copy / "scaling.csv").read_bytes() == (tiny_dir / "scaling.csv").read_bytes()
 
 
 def test_a_protocol_json_from_before_the_enumeration_limit_resumes_at_its_default(tiny_dir, tmp_path, calls):

@@ -29,6 +29,7 @@ from bench_helpers import (
     load_npz,
     one_error_line,
     read_curves,
+    snapshot,
 )
 from pursuit_bench import report
 from pursuit_bench import cli as cli_module
@@ -234,6 +235,8 @@ def test_figure3_png_is_a_valid_png(baseline_dir):
         # beyond the game's own truncation, every capped episode would count 100,000 steps, not the cap
         (["--eval-cap", "200000"], "--eval-cap 200000 exceeds the game's max_cycles 100000"),
         (["--ray-address", "127.0.0.1:1"], "--ray-address is the Ray cluster of --backend ray; add --backend ray"),
+        (["--backend", "ray", "--workers", "2"], "--workers is the number of local threads"),  # before Ray starts
+        (["--episodes", str(10**19), "--eval-every", str(10**18)], "expected a positive integer up to 10^12"),
     ],
     ids=lambda v: " ".join(v) if isinstance(v, list) else None,
 )
@@ -520,3 +523,46 @@ def test_bad_greedy_ties_are_refused_before_anything_runs(tmp_path, capsys, valu
     assert bench("sensitivity", *SMALL, "--methods", "manual", "--greedy-ties", values, "--out", out) == 2
     assert "--greedy-ties" in one_error_line(capsys.readouterr().err)
     assert not out.exists()
+
+
+def test_a_list_that_starts_with_a_negative_number_is_the_options_value():
+    cli = cli_module
+    argv = ["sensitivity", "--initial-q", "-10,10", "--utile-min-gain", "-1", "--out", "-o"]
+    assert cli._negative_lists_joined(argv) == ["sensitivity", "--initial-q=-10,10", "--utile-min-gain=-1", "--out",
+                                                "-o"]  # only after the number-list options, only numbers
+    args = cli._parser().parse_args(cli._negative_lists_joined(["sensitivity", "--initial-q", "-10,10"]))
+    assert args.initial_q == (-10.0, 10.0)
+    assert cli._negative_lists_joined(["sensitivity", "--initial-q", "--quiet"]) == ["sensitivity", "--initial-q",
+                                                                                   "--quiet"]
+
+
+@pytest.mark.parametrize("contents", [{"notes.txt": "mine"}, {"runs/IL-0.npz": "a run of unknown arguments"}])
+def test_an_out_that_is_not_ours_is_refused_and_left_as_it_was(tmp_path, capsys, contents):
+    out = tmp_path / "out"
+    for name, text in contents.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text(text)
+    before = snapshot(out)
+    for command in ("reproduce", "sensitivity"):
+        assert bench(command, *SMALL, "--methods", "manual", "--out", out) == 2
+        assert "is not empty and holds no protocol.json of pursuit-bench" in one_error_line(capsys.readouterr().err)
+    assert bench("scaling", "--n-predators", "2", "--methods", "manual", *SMALL, "--out", out) == 2
+    assert snapshot(out) == before
+
+
+def test_an_out_left_with_an_empty_runs_directory_is_used(tmp_path):
+    """What an interrupted start leaves before protocol.json (and hidden temporary files) is not foreign."""
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    (out / "runs" / ".IL-0.npz.tmp").write_bytes(b"")
+    assert bench("reproduce", *SMALL, "--methods", "manual", "--out", out) == 0
+    assert (out / "protocol.json").is_file() and (out / "table.md").is_file()
+
+
+def test_a_runs_that_is_a_file_is_refused_before_any_setting_runs(tmp_path, capsys):
+    out = tmp_path / "sens"
+    (out / "initial_q=5").mkdir(parents=True)
+    (out / "initial_q=5" / "runs").write_text("not a directory")
+    assert bench("sensitivity", *SMALL, "--methods", "manual", "--initial-q", "5", "--out", out) == 2
+    assert "initial_q=5: its runs exists and is not a directory" in one_error_line(capsys.readouterr().err)
+    assert sorted(p.name for p in out.iterdir()) == ["initial_q=5"]  # the default setting did not run
