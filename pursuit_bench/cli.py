@@ -21,6 +21,7 @@ are a shortened protocol that fits 15 minutes on 2 cores, not the paper's.
 import argparse
 import signal
 import sys
+import threading
 import time
 from importlib import metadata
 from pathlib import Path
@@ -340,7 +341,15 @@ def _terminate(signum, frame):
     raise Terminated
 
 
+def _take_sigterm():
+    """SIGTERM as :class:`Terminated` again, after ``ray.init`` installed its own handler (which dumps a stack)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
+
+
 def main(argv=None):
+    if threading.current_thread() is not threading.main_thread():  # only the main thread sets handlers
+        return _main(argv)
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return _main(argv)
@@ -382,7 +391,7 @@ def _main(argv):
             protocol = _scaling_protocol(args)
             if args.backend == "ray":
                 check_ray(args.ray_address)
-                signal.signal(signal.SIGTERM, _terminate)  # ray.init installs its own, which dumps a stack
+                _take_sigterm()
             check_out(args.out, protocol)
             check_ours(args.out)
             scaling(args, protocol)
@@ -390,7 +399,7 @@ def _main(argv):
         variants = {"": _protocol(args)} if args.command == "reproduce" else sensitivity_variants(args)
         if args.backend == "ray":
             check_ray(args.ray_address)
-            signal.signal(signal.SIGTERM, _terminate)  # ray.init installs its own, which dumps a stack
+            _take_sigterm()
         for name, protocol in variants.items():  # every setting's --out before any runs
             check_out(args.out / name, protocol)
             check_ours(args.out / name)

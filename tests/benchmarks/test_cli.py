@@ -566,3 +566,15 @@ def test_a_runs_that_is_a_file_is_refused_before_any_setting_runs(tmp_path, caps
     assert bench("sensitivity", *SMALL, "--methods", "manual", "--initial-q", "5", "--out", out) == 2
     assert "initial_q=5: its runs exists and is not a directory" in one_error_line(capsys.readouterr().err)
     assert sorted(p.name for p in out.iterdir()) == ["initial_q=5"]  # the default setting did not run
+
+
+def test_main_runs_outside_the_main_thread_too(tmp_path):
+    """Only the main thread may set signal handlers: elsewhere main() leaves SIGTERM alone."""
+    import threading
+
+    codes = []
+    thread = threading.Thread(target=lambda: codes.append(bench("reproduce", *SMALL, "--methods", "manual",
+                                                                  "--out", tmp_path / "out")))
+    thread.start()
+    thread.join(timeout=300)
+    assert codes == [0] and (tmp_path / "out" / "table.md").is_file()
