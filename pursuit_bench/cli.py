@@ -27,6 +27,7 @@ from importlib import metadata
 from pathlib import Path
 
 from pursuit_bench import protocol as protocol_module
+from pursuit_bench import report as report_module
 from pursuit_bench import scaling as scaling_module
 from pursuit_bench.runner import BenchError, check_ours, check_out, check_ray, run_all, write_atomic
 
@@ -334,25 +335,34 @@ def sensitivity(args, variants):
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM, handled as Ctrl-C is: finished runs kept, runs in progress dropped."""
+    """SIGTERM, handled as Ctrl-C is: finished runs kept, and those in progress when they finish."""
 
 
 def _terminate(signum, frame):
     raise Terminated
 
 
-def _take_sigterm():
+def _sigterm_is_ours():
+    """Whether SIGTERM may be taken as an interrupt here: in the main thread (the only one that
+    sets handlers), where the process has not set SIGTERM to be ignored or handled in C."""
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    current = signal.getsignal(signal.SIGTERM)
+    return current is not None and current is not signal.SIG_IGN
+
+
+def _take_sigterm(was_ours):
     """SIGTERM as :class:`Terminated` again, after ``ray.init`` installed its own handler (which dumps a stack)."""
-    if threading.current_thread() is threading.main_thread():
+    if was_ours:
         signal.signal(signal.SIGTERM, _terminate)
 
 
 def main(argv=None):
-    if threading.current_thread() is not threading.main_thread():  # only the main thread sets handlers
-        return _main(argv)
+    if not _sigterm_is_ours():
+        return _main(argv, False)
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        return _main(argv)
+        return _main(argv, True)
     finally:
         signal.signal(signal.SIGTERM, previous)
 
@@ -378,7 +388,7 @@ def _negative_lists_joined(argv):
     return joined
 
 
-def _main(argv):
+def _main(argv, sigterm):
     try:
         args = _parser().parse_args(_negative_lists_joined(sys.argv[1:] if argv is None else list(argv)))
         # Every argument is checked before anything starts or is written.
@@ -391,20 +401,18 @@ def _main(argv):
             protocol = _scaling_protocol(args)
             if args.backend == "ray":
                 check_ray(args.ray_address)
-                _take_sigterm()
+                _take_sigterm(sigterm)
             check_out(args.out, protocol)
-            check_ours(args.out)
+            check_ours(args.out, scaling_module.REPORTS)
             scaling(args, protocol)
             return 0
         variants = {"": _protocol(args)} if args.command == "reproduce" else sensitivity_variants(args)
         if args.backend == "ray":
             check_ray(args.ray_address)
-            _take_sigterm()
+            _take_sigterm(sigterm)
         for name, protocol in variants.items():  # every setting's --out before any runs
             check_out(args.out / name, protocol)
-            check_ours(args.out / name)
-        if args.command == "sensitivity":
-            check_ours(args.out, reports=("sensitivity.md",))
+            check_ours(args.out / name, report_module.REPORTS)
         if args.command == "reproduce":
             reproduce(args, variants[""], args.out)
         else:

@@ -301,9 +301,12 @@ def figure3_png(protocol, results):
     return png_bytes(figure)
 
 
+REPORTS = ("curves.csv", "summary.json", "table.md", "figure3.png", "utile.md", "utile_states.png")
+
+
 def write_reports(out, protocol, results, wall_time_s):
     """Write the four report files into ``out`` (each atomically), and utile's two when it
-    ran; returns the summary."""
+    ran (:data:`REPORTS`); returns the summary."""
     summary = summarize(protocol, results, wall_time_s)
     write_atomic(out / "curves.csv", curves_csv(results).encode())
     write_atomic(out / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())

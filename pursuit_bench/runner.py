@@ -56,28 +56,21 @@ def check_out(out, protocol):
         )
 
 
-def check_ours(out, reports=()):
-    """Refuse an existing ``out`` that is not pursuit-bench's: one with no ``protocol.json``
-    that holds more than hidden files and an empty ``runs`` (what an interrupted
-    :func:`prepare_out` may leave), or, given ``reports`` (the files sensitivity writes beside
-    its settings), more than those and directories that pass this test (reads only)."""
+def check_ours(out, reports):
+    """Refuse an ``out`` without ``protocol.json`` that holds runs or one of the ``reports``
+    (the files the command writes there): they would be overwritten, and nothing says they are
+    pursuit-bench's, or of which arguments (reads only). Other files and directories (the
+    other commands' results under ``results/``, say) are left alone."""
     out = Path(out)
-    if out.is_dir() and not _is_ours(out, reports):
-        raise BenchError(f"--out {out} is not empty and holds no protocol.json of pursuit-bench; use a new or"
+    if not out.is_dir() or (out / "protocol.json").exists():
+        return
+    runs = out / "runs"
+    held = [name for name in reports if (out / name).exists()]
+    if runs.is_dir() and any(not p.name.startswith(".") for p in runs.iterdir()):
+        held.insert(0, "runs/")
+    if held:
+        raise BenchError(f"--out {out} holds {', '.join(held)} but no protocol.json of pursuit-bench; use a new or"
                          " empty directory")
-
-
-def _is_ours(out, reports):
-    if (out / "protocol.json").exists():
-        return True
-    for entry in out.iterdir():
-        if entry.name.startswith(".") or entry.name in reports:
-            continue
-        if entry.name == "runs" and entry.is_dir() and all(p.name.startswith(".") for p in entry.iterdir()):
-            continue
-        if not (reports and entry.is_dir() and _is_ours(entry, ())):  # sensitivity: a setting's directory
-            return False
-    return True
 
 
 def prepare_out(out, protocol):
@@ -230,7 +223,7 @@ def _execute(protocol, todo, workers, backend, ray_address, keep):
                   file=sys.stderr)
             sys.stdout.flush()
             sys.stderr.flush()
-            os._exit(130)
+            os._exit(143 if type(error).__name__ == "Terminated" else 130)  # cli.Terminated: SIGTERM
         raise
     finally:
         pool.shutdown(wait=True)

@@ -337,6 +337,9 @@ def scaling_png(summary):
     return png_bytes(figure)
 
 
+REPORTS = ("scaling.csv", "scaling.json", "scaling.md", "scaling.png")
+
+
 def write_reports(out, protocol, results, wall_time_s):
     """Write ``scaling.csv``, ``scaling.json``, ``scaling.md`` and ``scaling.png`` into ``out``
     (each atomically); returns the summary."""

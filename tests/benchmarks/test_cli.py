@@ -536,18 +536,54 @@ def test_a_list_that_starts_with_a_negative_number_is_the_options_value():
                                                                                    "--quiet"]
 
 
-@pytest.mark.parametrize("contents", [{"notes.txt": "mine"}, {"runs/IL-0.npz": "a run of unknown arguments"}])
-def test_an_out_that_is_not_ours_is_refused_and_left_as_it_was(tmp_path, capsys, contents):
+@pytest.mark.parametrize("command, extra, held", [
+    ("reproduce", (), "table.md"),
+    ("reproduce", (), "runs/IL-0.npz"),
+    ("sensitivity", (), "default/table.md"),
+    ("scaling", ("--n-predators", "2"), "scaling.md"),
+])
+def test_an_out_holding_reports_or_runs_but_no_protocol_is_refused(tmp_path, capsys, command, extra, held):
+    """Files the command would overwrite, with nothing saying they are pursuit-bench's."""
     out = tmp_path / "out"
-    for name, text in contents.items():
-        (out / name).parent.mkdir(parents=True, exist_ok=True)
-        (out / name).write_text(text)
+    (out / held).parent.mkdir(parents=True)
+    (out / held).write_text("mine")
     before = snapshot(out)
-    for command in ("reproduce", "sensitivity"):
-        assert bench(command, *SMALL, "--methods", "manual", "--out", out) == 2
-        assert "is not empty and holds no protocol.json of pursuit-bench" in one_error_line(capsys.readouterr().err)
-    assert bench("scaling", "--n-predators", "2", "--methods", "manual", *SMALL, "--out", out) == 2
+    assert bench(command, *SMALL, "--methods", "manual", *extra, "--out", out) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert f"holds {held.split('/')[-1] if held.endswith('.md') else 'runs/'} but no protocol.json" in line
     assert snapshot(out) == before
+
+
+def test_reproduce_into_a_results_directory_that_holds_other_results(tmp_path):
+    """``results/`` with another command's results (scaling's default --out is results/scaling)
+    and files of one's own is reproduce's default --out still."""
+    out = tmp_path / "results"
+    (out / "scaling" / "runs").mkdir(parents=True)
+    (out / "scaling" / "protocol.json").write_text("{}")
+    (out / "notes.txt").write_text("mine")
+    assert bench("reproduce", *SMALL, "--methods", "manual", "--out", out) == 0
+    assert (out / "table.md").is_file() and (out / "notes.txt").read_text() == "mine"
+
+
+def test_an_ignored_sigterm_stays_ignored(tmp_path, monkeypatch):
+    import signal
+
+    from pursuit_bench import protocol as protocol_module
+
+    real, seen = protocol_module.run, []
+
+    def noting(protocol, method, run_index):
+        seen.append(signal.getsignal(signal.SIGTERM))
+        return real(protocol, method, run_index)
+
+    monkeypatch.setattr(protocol_module, "run", noting)
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        assert bench("reproduce", *SMALL, "--methods", "manual", "--out", tmp_path / "out") == 0
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert seen and all(handler is signal.SIG_IGN for handler in seen)
 
 
 def test_an_out_left_with_an_empty_runs_directory_is_used(tmp_path):
