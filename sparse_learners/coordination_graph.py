@@ -27,9 +27,9 @@ import numpy as np
 from numba.core.errors import NumbaError
 
 from sparse_learners import engine, graphs, kernels
-from sparse_learners.learners import (_EXPLORATION, TabularLearners, _as_key, _checked_flag, _checked_key, encoded,
-                                      shared_key_encoder, step_env)
-from sparse_learners.spaces import wrapper_name
+from sparse_learners.learners import (_EXPLORATION, TabularLearners, _as_key, _checked_flag, _checked_key, _json_tuples,
+                                      encoded, shared_key_encoder, step_env)
+from sparse_learners.spaces import warn_generic_loop, wrapped_refusal
 
 MAXIMISERS = ("auto", "exact", "max_plus")
 
@@ -248,7 +248,7 @@ class CoordinationGraphLearners(TabularLearners):
         """``(key, groups, contexts)`` of ``state``: its key, its groups (see
         :meth:`_situations_of`) and their contexts (:meth:`_context_of`); groups and contexts
         None if its situation is known. Adds nothing."""
-        key = encoded(self._encode_state, state, "state" if self.key == "state" else "joint observation")
+        key = encoded(self._encode_state, state, self._key_label)
         if key in self._situations:
             return key, None, None
         if self._known_states is not None and key not in self._known_states:
@@ -492,6 +492,8 @@ class CoordinationGraphLearners(TabularLearners):
         if backend == "python":
             return None
         model, why = self._engine_model(env)
+        if model is None and backend == "auto" and why == wrapped_refusal(env):
+            warn_generic_loop(why)
         if model is None and backend == "compiled":
             raise ValueError(f"the compiled backend cannot run this learner: {why} (docs/learners.md, \"Coordination"
                              " graphs in the compiled engine\"); use backend='python'")
@@ -503,10 +505,9 @@ class CoordinationGraphLearners(TabularLearners):
         base = env.unwrapped
         if not hasattr(base, "compiled_model"):
             return None, "the env offers no compiled_model()"
-        wrapper = wrapper_name(env)
-        if wrapper is not None:
-            return None, (f"it runs env.unwrapped's compiled model, which would skip the wrapper {wrapper}"
-                          " (pass env.unwrapped)")
+        wrapped = wrapped_refusal(env)
+        if wrapped is not None:
+            return None, wrapped
         if not self._exact_contexts:
             return None, "the engine needs an exact context object (groups, count, index)"
         if self.key != "state" or self._custom_keys:
@@ -681,7 +682,7 @@ class CoordinationGraphLearners(TabularLearners):
             learner._encode_state = state_encoder or _as_key
             learner._observation_keys = False
             learner._situations = {}
-            learner._known_states = {_from_json_key(k) for k in meta["state_keys"]} if learner._exact else None
+            learner._known_states = {_json_tuples(k) for k in meta["state_keys"]} if learner._exact else None
             learner._groups = [tuple(int(i) for i in g) for g in meta["groups"]]
             n = len(learner.agents)
             if learner._groups[:n] != [(i,) for i in range(n)] or len(set(learner._groups)) != len(learner._groups) or any(
@@ -691,7 +692,7 @@ class CoordinationGraphLearners(TabularLearners):
             learner._group_index = {g: k for k, g in enumerate(learner._groups)}
             learner._shapes = [tuple(int(learner.n_actions[i]) for i in g) for g in learner._groups]
             learner._n_rows = [int(n) for n in meta["n_rows"]]
-            learner._keys = [{_from_json_key(k): int(r) for k, r in keys} for keys in meta["keys"]]
+            learner._keys = [{_json_tuples(k): int(r) for k, r in keys} for keys in meta["keys"]]
             learner._tables = [np.array(arrays[f"rule_{g}"], dtype=np.float64) for g in range(len(learner._groups))]
             for g, table in enumerate(learner._tables):
                 width = math.prod(int(learner.n_actions[i]) for i in learner._groups[g])
@@ -742,5 +743,5 @@ def _json_key(key):
     return [_json_key(k) for k in key] if isinstance(key, tuple) else key
 
 
-def _from_json_key(key):
-    return tuple(_from_json_key(k) for k in key) if isinstance(key, list) else key
+def _json_tuples(key):
+    return tuple(_json_tuples(k) for k in key) if isinstance(key, list) else key

@@ -29,7 +29,8 @@ from numba.core.errors import NumbaError
 from pettingzoo import AECEnv, ParallelEnv
 
 from sparse_learners import engine, kernels
-from sparse_learners.spaces import action_counts, has_state, key_encoder, parallel_env_checked, wrapper_name
+from sparse_learners.spaces import (action_counts, has_state, key_encoder, parallel_env_checked, warn_generic_loop,
+                                    wrapped_refusal)
 
 FORMAT_VERSION = 1
 KEYS = ("state", "observations", "own_observation")
@@ -71,7 +72,7 @@ class TabularLearners:
         self._configure(env, alpha, gamma, temperature, initial_q, exploration, epsilon, shares, greedy_ties, seed)
         if not callable(coordinated):
             raise TypeError(f"coordinated must be a callable predicate on the table key, got {coordinated!r}")
-        key = _checked_key(key, env, self._joint_values)
+        key = _checked_key(_recorded_key(key, coordinated), env, self._joint_values)
         _check_encoders(key, len(self.agents), state_encoder, observation_encoders)
         self.coordinated = coordinated
         self._n_joint_actions = int(np.prod(self.n_actions))
@@ -237,7 +238,7 @@ class TabularLearners:
                 ind_rows[i] = row
             return False, 0
         subject = self._subject(observations, state)
-        key = encoded(self._encode_state, subject, "state" if self.key == "state" else "joint observation")
+        key = encoded(self._encode_state, subject, self._key_label)
         found = self._rows.get(key)
         if found is None:
             if self._exact:
@@ -269,6 +270,11 @@ class TabularLearners:
     def _rows_removed(self, n_ind):
         """Called when :meth:`_rows_removed_on_error` takes rows back, the individual rows
         ``n_ind ..``; a no-op here."""
+
+    @property
+    def _key_label(self):
+        """What a shared key is made of, for error messages."""
+        return "state" if self.key == "state" else "joint observation"
 
     def _subject(self, observations, state):
         """What a key shared by all agents is made of: ``state`` (``key="state"``) or the
@@ -450,11 +456,13 @@ class TabularLearners:
         if backend == "compiled" and not available:
             raise ValueError("the compiled backend needs an env with the exact state protocol and compiled_model()"
                              ' (and key="state")')
-        wrapper = wrapper_name(env)
-        if backend == "compiled" and wrapper is not None:
-            raise ValueError(f"the compiled backend runs env.unwrapped's compiled model, which would skip the wrapper "
-                             f"{wrapper}; pass env.unwrapped, or use backend='python'")
-        if backend == "python" or not available or wrapper is not None:
+        if backend == "python" or not available:
+            return None
+        wrapped = wrapped_refusal(env)
+        if wrapped is not None and backend == "compiled":
+            raise ValueError(f"the compiled backend cannot run this env: {wrapped}, or use backend='python'")
+        if wrapped is not None:
+            warn_generic_loop(wrapped)
             return None
         model = base.compiled_model()
         if model.n_states != len(self._index_row) or list(model.n_actions) != list(self.n_actions):
@@ -827,6 +835,17 @@ def _never(state):
 
 def _always(state):
     return True
+
+
+def _recorded_key(key, coordinated):
+    """``key``, or the key that a predicate recording one (``CoordinatedStates.key``) holds
+    keys of when ``key`` is None; a ValueError if the two differ."""
+    recorded = getattr(coordinated, "key", None)
+    if recorded not in ("state", "observations"):
+        return key
+    if key is not None and key != recorded:
+        raise ValueError(f"coordinated= holds {recorded} keys (its .key); key={key!r} would test it on others")
+    return recorded
 
 
 def _checked_key(key, env, joint_values):

@@ -1,5 +1,8 @@
 """Turning observations and states into table keys, and reading action spaces."""
 
+import warnings
+
+import numpy as np
 from gymnasium import spaces
 
 
@@ -11,7 +14,7 @@ def key_encoder(space, what):
     ``TypeError`` naming ``what``, the space and the fixes.
     """
     if isinstance(space, spaces.Discrete):
-        return lambda x: (int(x),)
+        return _discrete_key
     if isinstance(space, (spaces.MultiDiscrete, spaces.MultiBinary)) or (
             isinstance(space, spaces.Box) and space.dtype.kind in "iu"):
         return lambda x: tuple(x.ravel().tolist()) if hasattr(x, "ravel") else tuple(int(v) for v in x)
@@ -26,16 +29,30 @@ def key_encoder(space, what):
     )
 
 
+def _discrete_key(x):
+    if np.ndim(x) != 0:  # older numpy takes int() of a one-element array (deprecated since 1.25)
+        raise TypeError(f"a Discrete value is a scalar, got an array of shape {np.shape(x)}")
+    return (int(x),)
+
+
 def has_state(env):
     """Whether ``env`` offers a global ``state()``, i.e. has a ``state_space`` (itself or unwrapped)."""
     return getattr(env, "state_space", None) is not None or getattr(env.unwrapped, "state_space", None) is not None
 
 
-def wrapper_name(env):
-    """The name of ``env``'s outermost wrapper, or ``None`` if ``env`` is ``env.unwrapped``.
-    The engine runs ``env.unwrapped.compiled_model()``, which would skip a wrapper's changes
-    (rewards, actions, observations), so it runs unwrapped envs only."""
-    return None if env is env.unwrapped else type(env).__name__
+def wrapped_refusal(env):
+    """Why the engine does not run ``env``, if it is a wrapper (else ``None``): the engine runs
+    ``env.unwrapped.compiled_model()``, which would skip a wrapper's changes (rewards,
+    actions, observations), so it runs unwrapped envs only."""
+    if env is env.unwrapped:
+        return None
+    return (f"the engine runs env.unwrapped's compiled model, which would skip the wrapper {type(env).__name__};"
+            " pass env.unwrapped to use it")
+
+
+def warn_generic_loop(reason):
+    """Say that ``backend="auto"`` runs the generic loop although the env has a compiled model."""
+    warnings.warn(f'backend="auto" runs the generic loop (much slower): {reason}', UserWarning, stacklevel=4)
 
 
 def parallel_env_checked(env):
@@ -49,7 +66,8 @@ def parallel_env_checked(env):
         hint = ("it declares is_parallelizable" if parallelizable else
                 "it does not declare is_parallelizable, so its turns may not convert to simultaneous moves")
         raise TypeError(f"{name} is an AEC env (agents act in turn); these learners need a ParallelEnv: pass "
-                        f"pettingzoo.utils.conversions.aec_to_parallel(env) ({hint})")
+                        f"pettingzoo.utils.conversions.aec_to_parallel(env) ({hint}), or the game's own "
+                        f"ParallelEnv if it has one (the compiled engine runs unwrapped envs only)")
     return env
 
 

@@ -262,16 +262,17 @@ def zero_rewards(env):
 ], ids=["sparse", "CG"])
 def test_a_wrapped_env_is_never_run_by_the_engine_which_would_skip_the_wrapper(make):
     """The engine runs ``env.unwrapped``'s compiled model: on a wrapped env ``"auto"`` takes
-    the generic loop (the wrapper's zero rewards are learned) and ``"compiled"`` refuses,
-    naming the wrapper, before anything changes."""
-    wrapped = zero_rewards(predator_prey_v0.parallel_env())
+    the generic loop, saying so (the wrapper's zero rewards are learned), and ``"compiled"``
+    refuses, naming the wrapper, before anything changes."""
+    wrapped = zero_rewards(predator_prey_v0.parallel_env(max_cycles=50))
     learner = make(wrapped)
     with pytest.raises(ValueError, match="would skip the wrapper ZeroRewards"):
         learner.learn(wrapped, 3, backend="compiled")
     with pytest.raises(ValueError, match="would skip the wrapper ZeroRewards"):
         learner.evaluate(wrapped, episodes=3, backend="compiled")
     assert learner.episodes_trained == 0
-    stats = learner.learn(wrapped, 3)  # "auto"
+    with pytest.warns(UserWarning, match='backend="auto" runs the generic loop .*skip the wrapper ZeroRewards'):
+        stats = learner.learn(wrapped, 3)  # "auto"
     assert (stats["returns"] == 0.0).all()  # the wrapper's rewards, not the game's
     assert all((t == 0.0).all() for t in tables(learner))  # from 0, only 0 rewards: the game's would show
     twin = make(wrapped)

@@ -290,3 +290,32 @@ def test_a_wrapper_that_hides_the_state_space_serves_as_the_env_does():
     reference.learn(env, 400)
     assert learner.coordinated_states().keys() == reference.coordinated_states().keys()
     assert [s.tolist() for s in learner.coordinated_states()] == [s.tolist() for s in reference.coordinated_states()]
+
+
+def test_a_learner_takes_the_key_a_coordinated_set_holds():
+    """A set of observation keys makes a learner on an env with state() key on observations
+    (testing states against it would coordinate nowhere); another key is refused."""
+    states = CoordinatedStates([(1, 1), (2, 2)], key="observations")
+    env = walk_env()
+    sparse = SparseTabularLearners(env, coordinated=states)
+    assert sparse.key == "observations"
+    assert [("joint" in sparse.values(obs(sparse, k))) for k in range(4)] == [False, True, True, False]
+    with pytest.raises(ValueError, match=r"coordinated= holds observations keys \(its .key\); key='state'"):
+        SparseTabularLearners(env, key="state", coordinated=states)
+
+
+def test_a_refused_update_leaves_the_learned_set_as_a_twin_learns_it():
+    """The row a refused update gave its new state is taken back with its key, so the rows'
+    keys stay in step and the coordination tests coordinate the states a twin does."""
+    learner, twin = UtileCoordinationLearners(walk_env(), **LEARNED), UtileCoordinationLearners(walk_env(), **LEARNED)
+    agents = learner.agents
+    with pytest.raises(ValueError, match="cannot key the tables on state 'x'"):
+        learner.update(obs(learner, 5), S(5), dict.fromkeys(agents, 0), dict.fromkeys(agents, 1.0), obs(learner, 6),
+                       "x", terminated=False)
+    assert learner.n_values == 0 and learner._ind_keys == []
+    learner.learn(walk_env(), 400)
+    twin.learn(walk_env(), 400)
+    assert len(learner._ind_keys) == learner._n_ind_rows
+    assert learner.coordinated_states().keys() == twin.coordinated_states().keys() != []
+    for k in range(16):
+        assert str(learner.values(obs(learner, k), S(k))) == str(twin.values(obs(twin, k), S(k)))
