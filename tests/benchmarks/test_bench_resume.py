@@ -117,13 +117,23 @@ def test_ctrl_c_keeps_the_runs_in_progress_and_starts_no_other(baseline_dir, tmp
     started = []
     both_running, interrupt_seen = threading.Barrier(2), threading.Event()
 
+    said, said_lock = [], threading.Lock()
+
     def interrupted_while_two_run(protocol, method, run_index):
         started.append((method, run_index))
         both_running.wait(timeout=60)
         if (method, run_index) == ("IL", 0):  # Ctrl-C, delivered to the main thread as the terminal does
             signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
         interrupt_seen.wait(timeout=60)  # both still running when the main thread takes the interrupt
-        time.sleep(1.0)  # time for the main thread to drop the queued runs and count these
+        # Until the main thread has dropped the queued runs and counted these (it says so then):
+        # a fixed pause was too short on a loaded machine.
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            with said_lock:
+                said.append(capsys.readouterr().err)
+                if "keeping the 2 run(s)" in "".join(said):
+                    break
+            time.sleep(0.01)
         return real(protocol, method, run_index)
 
     def default_handler_noting_it(signum, frame):
@@ -136,7 +146,7 @@ def test_ctrl_c_keeps_the_runs_in_progress_and_starts_no_other(baseline_dir, tmp
         assert bench("reproduce", *SMALL, "--workers", "2", "--out", out) == 130
     finally:
         signal.signal(signal.SIGINT, previous)
-    assert "keeping the 2 run(s) in progress when they finish" in capsys.readouterr().err
+    assert "keeping the 2 run(s) in progress when they finish" in "".join(said) + capsys.readouterr().err
     assert sorted(started) == [("IL", 0), ("IL", 1)]  # the queued runs were dropped
     assert sorted(p.name for p in (out / "runs").iterdir()) == ["IL-0.npz", "IL-1.npz"]
     for name in ("IL-0.npz", "IL-1.npz"):
