@@ -337,6 +337,8 @@ def sensitivity(args, variants):
 class Terminated(KeyboardInterrupt):
     """SIGTERM, handled as Ctrl-C is: finished runs kept, and those in progress when they finish."""
 
+    exit_status = 143  # 128 + SIGTERM, as the shell reports a process it ended (Ctrl-C's is 130)
+
 
 def _terminate(signum, frame):
     raise Terminated
@@ -422,7 +424,7 @@ def _main(argv, sigterm):
         return 2
     except KeyboardInterrupt as interrupt:
         print("pursuit-bench: interrupted; finished runs are kept, rerun to resume", file=sys.stderr)
-        return 143 if isinstance(interrupt, Terminated) else 130
+        return getattr(interrupt, "exit_status", 130)
     except OSError as error:  # a full disk, say, while results are written: the finished runs are kept
         where = f"{error.filename}: " if error.filename else ""
         print(f"pursuit-bench: error: {where}{error.strerror or error}; finished runs are kept, rerun to resume",

@@ -223,7 +223,7 @@ def _execute(protocol, todo, workers, backend, ray_address, keep):
                   file=sys.stderr)
             sys.stdout.flush()
             sys.stderr.flush()
-            os._exit(143 if type(error).__name__ == "Terminated" else 130)  # cli.Terminated: SIGTERM
+            os._exit(getattr(error, "exit_status", 130))  # 130 for Ctrl-C, cli.Terminated's 143 for SIGTERM
         raise
     finally:
         pool.shutdown(wait=True)
