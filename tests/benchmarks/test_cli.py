@@ -466,6 +466,36 @@ def test_console_script_bad_input_has_exactly_one_stderr_line(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("first, second, status", [("SIGTERM", "SIGTERM", 143), ("SIGINT", "SIGINT", 130)])
+def test_a_second_interrupt_stops_at_once_without_the_runs_in_progress(tmp_path, first, second, status):
+    """The console script, interrupted once while runs are in progress, waits for them; a
+    second interrupt ends it at once (those runs lost, the finished ones kept)."""
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    child = subprocess.Popen([_console_script(), "reproduce", "--episodes", "400000", "--eval-every", "200000",
+                              "--runs", "6", "--starts", "5", "--repeats", "1", "--methods", "IL,sparse",
+                              "--workers", "2", "--out", out, "--quiet"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not (out / "runs").is_dir() or not any(p.suffix == ".npz" for p in (out / "runs").iterdir()):
+            assert time.monotonic() < deadline and child.poll() is None, "no run finished"
+            time.sleep(0.05)
+        child.send_signal(getattr(signal, first))
+        time.sleep(0.5)  # the first is taken: the runs in progress (seconds each) are waited for
+        child.send_signal(getattr(signal, second))
+        _, err = child.communicate(timeout=60)
+    finally:
+        child.kill()
+    assert child.returncode == status
+    assert "interrupted; keeping the" in err and "stopped; the runs in progress are lost" in err
+    kept = [p.name for p in (out / "runs").iterdir()]
+    assert kept and all(name.endswith(".npz") and not name.startswith(".") for name in kept)
+    assert len(kept) < 12
+
+
 # -- sensitivity -----------------------------------------------------------------------------------------------
 
 
