@@ -741,7 +741,3 @@ def _json_key(key):
     if isinstance(key, np.generic):
         return key.item()
     return [_json_key(k) for k in key] if isinstance(key, tuple) else key
-
-
-def _json_tuples(key):
-    return tuple(_json_tuples(k) for k in key) if isinstance(key, list) else key
