@@ -172,7 +172,7 @@ def _execute(protocol, todo, workers, backend, ray_address, keep):
     # The workers hand their results over through a queue, and report under a lock which
     # runs are in progress, so that an interrupt at any point (even inside submit, whose
     # thread start it may cut short) loses no run that finishes.
-    finished, lock = queue.Queue(), threading.Condition()  # Queue.get, unlike SimpleQueue.get, wakes for Ctrl-C
+    finished, lock = queue.Queue(), threading.Condition()
     in_progress, stopped = set(), []
 
     def work(task):
@@ -197,7 +197,7 @@ def _execute(protocol, todo, workers, backend, ray_address, keep):
         for task in todo:
             pool.submit(work, task)
         for _ in todo:
-            result, error = finished.get()
+            result, error = _next_finished(finished)
             if error is not None:
                 raise error
             keep(result)
@@ -213,7 +213,7 @@ def _execute(protocol, todo, workers, backend, ray_address, keep):
                 keep(result)
             with lock:
                 while in_progress:  # each puts its result before it leaves
-                    lock.wait()
+                    lock.wait(_SIGNAL_LATENCY)
             while not finished.empty():
                 result, failure = finished.get()
                 if failure is None:  # a run that failed (or was itself interrupted) has nothing to keep
@@ -227,6 +227,21 @@ def _execute(protocol, todo, workers, backend, ray_address, keep):
         raise
     finally:
         pool.shutdown(wait=True)
+
+
+# A wait without a timeout can miss a signal that lands just before it blocks (it wakes only
+# when a run finishes, which let a queued run start after Ctrl-C); with one, the main thread
+# sees Ctrl-C within this many seconds.
+_SIGNAL_LATENCY = 0.1
+
+
+def _next_finished(finished):
+    """The next ``(result, error)`` a worker put in ``finished``."""
+    while True:
+        try:
+            return finished.get(timeout=_SIGNAL_LATENCY)
+        except queue.Empty:
+            continue
 
 
 def _run_task(protocol, method, run):
