@@ -353,9 +353,11 @@ def _sigterm_is_ours():
     return current is not None and current is not signal.SIG_IGN
 
 
-def _take_sigterm(was_ours):
-    """SIGTERM as :class:`Terminated` again, after ``ray.init`` installed its own handler (which dumps a stack)."""
-    if was_ours:
+def _start_ray(args, sigterm):
+    """Connect to Ray (:func:`pursuit_bench.runner.check_ray`); then, if ``sigterm``, SIGTERM as
+    :class:`Terminated` again, as ``ray.init`` installs a handler of its own (which dumps a stack)."""
+    check_ray(args.ray_address)
+    if sigterm:
         signal.signal(signal.SIGTERM, _terminate)
 
 
@@ -402,16 +404,14 @@ def _main(argv, sigterm):
         if args.command == "scaling":
             protocol = _scaling_protocol(args)
             if args.backend == "ray":
-                check_ray(args.ray_address)
-                _take_sigterm(sigterm)
+                _start_ray(args, sigterm)
             check_out(args.out, protocol)
             check_ours(args.out, scaling_module.REPORTS)
             scaling(args, protocol)
             return 0
         variants = {"": _protocol(args)} if args.command == "reproduce" else sensitivity_variants(args)
         if args.backend == "ray":
-            check_ray(args.ray_address)
-            _take_sigterm(sigterm)
+            _start_ray(args, sigterm)
         for name, protocol in variants.items():  # every setting's --out before any runs
             check_out(args.out / name, protocol)
             check_ours(args.out / name, report_module.REPORTS)

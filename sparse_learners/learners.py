@@ -29,11 +29,12 @@ from numba.core.errors import NumbaError
 from pettingzoo import AECEnv, ParallelEnv
 
 from sparse_learners import engine, kernels
-from sparse_learners.spaces import (action_counts, has_state, key_encoder, parallel_env_checked, warn_generic_loop,
-                                    wrapped_refusal)
+from sparse_learners.spaces import (action_counts, concatenated, has_state, key_encoder, parallel_env_checked,
+                                    warn_generic_loop, wrapped_refusal)
 
 FORMAT_VERSION = 1
 KEYS = ("state", "observations", "own_observation")
+SHARED_KEYS = KEYS[:2]  # the keys one table key serves all agents with (the ones a CoordinatedStates holds)
 _EXPLORATION = {"boltzmann": kernels.BOLTZMANN, "epsilon_greedy": kernels.EPSILON_GREEDY}
 GREEDY_TIES = ("random", "first")
 
@@ -841,7 +842,7 @@ def _recorded_key(key, coordinated):
     """``key``, or the key that a predicate recording one (``CoordinatedStates.key``) holds
     keys of when ``key`` is None; a ValueError if the two differ."""
     recorded = getattr(coordinated, "key", None)
-    if recorded not in ("state", "observations"):
+    if recorded not in SHARED_KEYS:
         return key
     if key is not None and key != recorded:
         raise ValueError(f"coordinated= holds {recorded} keys (its .key); key={key!r} would test it on others")
@@ -890,8 +891,7 @@ def shared_key_encoder(env, key, agents):
     of the ``agents``' observations (``key="observations"``)."""
     if key == "state":
         return key_encoder(_state_space(env), "state")
-    parts = [key_encoder(env.observation_space(agent), f"observation of {agent}") for agent in agents]
-    return lambda observations: tuple(v for part, x in zip(parts, observations) for v in part(x))
+    return concatenated([key_encoder(env.observation_space(agent), f"observation of {agent}") for agent in agents])
 
 
 def encoded(encode, value, what):

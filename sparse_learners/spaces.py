@@ -19,14 +19,18 @@ def key_encoder(space, what):
             isinstance(space, spaces.Box) and space.dtype.kind in "iu"):
         return lambda x: tuple(x.ravel().tolist()) if hasattr(x, "ravel") else tuple(int(v) for v in x)
     if isinstance(space, spaces.Tuple):
-        parts = [key_encoder(sub, what) for sub in space.spaces]
-        return lambda x: tuple(v for part, sub in zip(parts, x) for v in part(sub))
+        return concatenated([key_encoder(sub, what) for sub in space.spaces])
     kind = "a Box of floats, not discrete" if isinstance(space, spaces.Box) else "not supported"
     raise TypeError(
         f"{what} space {space!r} is {kind}: tabular learners key their tables on Discrete, MultiDiscrete, "
         f"MultiBinary or integer Box spaces (or Tuples of them); use the env's discrete observation format if it has one, or pass "
         f"an encoder returning a tuple of ints (state_encoder=, or observation_encoders= per agent)"
     )
+
+
+def concatenated(parts):
+    """The encoder of a sequence whose ``i``-th element ``parts[i]`` encodes: their keys, joined."""
+    return lambda x: tuple(v for part, sub in zip(parts, x) for v in part(sub))
 
 
 def _discrete_key(x):

@@ -31,8 +31,8 @@ import numpy as np
 from gymnasium import spaces
 
 from sparse_learners import kernels
-from sparse_learners.learners import (TabularLearners, _as_key, _check_count, _check_number, _state_space,
-                                      shared_key_encoder)
+from sparse_learners.learners import (SHARED_KEYS, TabularLearners, _as_key, _check_count, _check_number,
+                                      _state_space, shared_key_encoder)
 from sparse_learners.spaces import key_encoder
 
 
@@ -426,8 +426,8 @@ class CoordinatedStates:
     """
 
     def __init__(self, keys, state_space=None, state_encoder=None, *, key="state"):
-        if key not in ("state", "observations"):
-            raise ValueError(f'key must be "state" or "observations", got {key!r}')
+        if key not in SHARED_KEYS:
+            raise ValueError(f"key must be one of {list(SHARED_KEYS)}, got {key!r}")
         self.key = key
         self._keys = frozenset(tuple(int(v) for v in k) for k in keys)
         self._space = state_space
@@ -491,7 +491,7 @@ class CoordinatedStates:
         if keys.ndim != 2 or keys.dtype.kind not in "iu":
             raise ValueError(f"{path}: keys must be a 2-D integer array, got {keys.dtype} {keys.shape}")
         key = meta.get("key", "state")  # archives from before the key was recorded hold states
-        if key not in ("state", "observations"):
+        if key not in SHARED_KEYS:
             raise ValueError(f"{path}: unknown key {key!r}")
         space = None
         if env is not None and key == "state":
