@@ -7,9 +7,8 @@ time from fixed random starts, every ``eval_every`` episodes). Methods:
 
 - ``IL``: :class:`~sparse_learners.CoordinationGraphLearners` whose graph is always empty
   (``coordinating_pairs`` at distance -1, which no pair meets), each predator keyed by its
-  own position relative to the prey (:class:`~pursuit_env.GroupContexts` singles, 99
-  contexts). Its values are the single predators' tables; the pair tables the context
-  object allocates are never read or written and are not counted.
+  own position relative to the prey (:class:`~pursuit_env.GroupContexts` with
+  ``pairs=False``: the single predators' tables only, 99 contexts each).
 - ``CG``: the same learner with the paper's predicate on every pair
   (:func:`~pursuit_env.coordinating_pairs`) and pair contexts.
 - ``MDP``: :class:`~sparse_learners.MDPLearners` over the global state, where its table
@@ -148,16 +147,12 @@ def make_learner(method, env, seed, enumeration_limit=graphs.ENUMERATION_LIMIT):
     n = env.n_predators
     if method == "MDP":
         return MDPLearners(env, seed=seed)
-    distance = -1 if method == "IL" else 2  # no pair is ever within -1: the empty graph
-    return CoordinationGraphLearners(env, coordination=functools.partial(coordinating_pairs, distance=distance),
-                                     context=GroupContexts(n), enumeration_limit=enumeration_limit, seed=seed)
-
-
-def values_held(method, learner):
-    """State-action values the method's rules use (IL: the single predators' tables only)."""
-    if method == "IL":
-        return sum(learner._tables[g].size for g, group in enumerate(learner.groups) if len(group) == 1)
-    return int(learner.n_values)
+    if method == "IL":  # no pair is ever within -1: the empty graph, and tables for the single predators only
+        coordinate, context = functools.partial(coordinating_pairs, distance=-1), GroupContexts(n, pairs=False)
+    else:
+        coordinate, context = coordinating_pairs, GroupContexts(n)
+    return CoordinationGraphLearners(env, coordination=coordinate, context=context,
+                                     enumeration_limit=enumeration_limit, seed=seed)
 
 
 def evaluate_manual(env, starts, repeats, max_steps, seed):
@@ -193,7 +188,7 @@ def run(protocol, method, n, run_index):
         learner = make_learner(method, env, learner_seed, protocol.enumeration_limit)
         points = protocol.eval_episodes
         capture_time, capped = learning_curve(learner, env, starts, points, protocol, eval_seed)
-        n_values = values_held(method, learner)
+        n_values = int(learner.n_values)
     return {
         "method": method,
         "run": run_index,

@@ -122,29 +122,31 @@ class GroupContexts:
     """The exact contexts of ``sparse_learners.CoordinationGraphLearners`` for the
     ``n``-predator game with pair coordination (:func:`coordinating_pairs`).
 
-    ``groups``: every pair ``(i, j)``, ``i < j``. Each group is keyed by its own predators'
-    positions relative to the prey (:func:`group_context`: 9,702 contexts for a pair, 99 for a
-    single predator on 10x10), or, with ``whole_state=True``, every group by the global state
-    (``n_group_states(n)`` contexts each; for two predators the tables of
-    ``SparseTabularLearners``). The env's compiled model offers the compiled twin of both
-    (``coordination_graph`` in :mod:`pursuit_env.model`), so the engine can run them.
+    ``groups``: every pair ``(i, j)``, ``i < j``, or none with ``pairs=False`` (independent
+    learners: the learner then allocates the single predators' tables only). Each group is
+    keyed by its own predators' positions relative to the prey (:func:`group_context`: 9,702
+    contexts for a pair, 99 for a single predator on 10x10), or, with ``whole_state=True``,
+    every group by the global state (``n_group_states(n)`` contexts each; for two predators the
+    tables of ``SparseTabularLearners``). The env's compiled model offers the compiled twin of
+    all four (``coordination_graph`` in :mod:`pursuit_env.model`), so the engine can run them.
     """
 
-    def __init__(self, n_predators, grid_size=10, *, whole_state=False):
+    def __init__(self, n_predators, grid_size=10, *, whole_state=False, pairs=True):
         if isinstance(n_predators, bool) or not isinstance(n_predators, Integral) or n_predators < 2:
             raise ValueError(f"n_predators must be an integer >= 2, got {n_predators!r}")
         if isinstance(grid_size, bool) or not isinstance(grid_size, Integral) or grid_size < 3:
             raise ValueError(f"grid_size must be an integer >= 3, got {grid_size!r}")
         self.n_predators, self.grid_size, self.whole_state = int(n_predators), int(grid_size), bool(whole_state)
-        self.groups = list(combinations(range(self.n_predators), 2))
+        self.pairs = bool(pairs)
+        self.groups = list(combinations(range(self.n_predators), 2)) if self.pairs else []
 
     def _members(self, group):
         """The predators ``group``'s context is made of; a ValueError unless ``group`` is a
-        single predator or a pair of this game, ascending (the learner's groups)."""
+        single predator or one of :attr:`groups`, ascending (the learner's groups)."""
         group = tuple(group)
         if group not in self.groups and not (len(group) == 1 and group[0] in range(self.n_predators)):
-            raise ValueError(f"group must be a predator (i,) or a pair (i, j), i < j, of {self.n_predators}, got "
-                             f"{group!r}")
+            pairs = " or a pair (i, j), i < j," if self.pairs else " (these contexts have no pairs: pairs=False)"
+            raise ValueError(f"group must be a predator (i,){pairs} of {self.n_predators}, got {group!r}")
         return tuple(range(self.n_predators)) if self.whole_state else group
 
     def count(self, group):
@@ -159,14 +161,17 @@ class GroupContexts:
         return group_context(state, self._members(group), self.grid_size)[1]
 
     def __eq__(self, other):
-        return isinstance(other, GroupContexts) and (self.n_predators, self.grid_size, self.whole_state) == (
-            other.n_predators, other.grid_size, other.whole_state)
+        return isinstance(other, GroupContexts) and self._fields() == other._fields()
 
     def __hash__(self):
-        return hash((self.n_predators, self.grid_size, self.whole_state))
+        return hash(self._fields())
+
+    def _fields(self):
+        return self.n_predators, self.grid_size, self.whole_state, self.pairs
 
     def __repr__(self):
-        return f"GroupContexts({self.n_predators}, grid_size={self.grid_size}, whole_state={self.whole_state})"
+        return (f"GroupContexts({self.n_predators}, grid_size={self.grid_size}, whole_state={self.whole_state},"
+                f" pairs={self.pairs})")
 
 
 @functools.cache

@@ -205,13 +205,15 @@ def compiled_model(env):
 
     def coordination_graph(coordinate, context):
         """The :class:`CompiledGraph` of ``coordinating_pairs`` (any distance, this grid) with
-        :class:`~pursuit_env.coordination.GroupContexts` of this game, else ``None``."""
+        :class:`~pursuit_env.coordination.GroupContexts` of this game, else ``None``. At a
+        negative distance no pair is ever active, so the graph has none (and needs no pair tables)."""
         distance = _pair_distance(coordinate, g)
-        ours = [coordination.GroupContexts(env.n_predators, g, whole_state=whole) for whole in (False, True)]
+        ours = [coordination.GroupContexts(env.n_predators, g, whole_state=whole, pairs=with_pairs)
+                for whole, with_pairs in itertools.product((False, True), repeat=2)]
         if distance is None or context not in ours:
             return None
-        return CompiledGraph(pairs, (relative, _close_table(distance, g), context.whole_state), active_pairs,
-                             context_index)
+        return CompiledGraph(pairs if distance >= 0 else pairs[:0], (relative, _close_table(distance, g),
+                             context.whole_state), active_pairs, context_index)
 
     return CompiledModel(
         n_agents=env.n_predators,

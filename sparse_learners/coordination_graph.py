@@ -491,23 +491,20 @@ class CoordinationGraphLearners(TabularLearners):
             raise ValueError(f'backend must be "auto", "compiled" or "python", got {backend!r}')
         if backend == "python":
             return None
-        model, why = self._engine_model(env)
-        if model is None and backend == "auto" and why == wrapped_refusal(env):
-            warn_generic_loop(why)
+        wrapped = wrapped_refusal(env) if hasattr(env.unwrapped, "compiled_model") else None
+        model, why = (None, wrapped) if wrapped else self._engine_model(env.unwrapped)
+        if wrapped and backend == "auto":
+            warn_generic_loop(wrapped)
         if model is None and backend == "compiled":
             raise ValueError(f"the compiled backend cannot run this learner: {why} (docs/learners.md, \"Coordination"
                              " graphs in the compiled engine\"); use backend='python'")
         return model
 
-    def _engine_model(self, env):
-        """``(model, None)`` if the engine can run this learner on ``env``'s compiled model,
-        else ``(None, the reason)``."""
-        base = env.unwrapped
+    def _engine_model(self, base):
+        """``(model, None)`` if the engine can run this learner on the unwrapped env ``base``'s
+        compiled model, else ``(None, the reason)`` (a wrapper is refused before, in :meth:`_model`)."""
         if not hasattr(base, "compiled_model"):
             return None, "the env offers no compiled_model()"
-        wrapped = wrapped_refusal(env)
-        if wrapped is not None:
-            return None, wrapped
         if not self._exact_contexts:
             return None, "the engine needs an exact context object (groups, count, index)"
         if self.key != "state" or self._custom_keys:

@@ -37,8 +37,9 @@ def calls(monkeypatch):
 
 
 def test_tiny_study_writes_every_row_with_exact_value_counts(tiny_dir):
-    for name in FILES:
-        assert (tiny_dir / name).exists()
+    # exactly the files the --out check guards (scaling.REPORTS), beside protocol.json and runs/
+    assert sorted(p.name for p in tiny_dir.iterdir()) == sorted(("protocol.json", "runs") + FILES)
+    assert set(FILES) == set(scaling.REPORTS)
     assert (tiny_dir / "scaling.png").read_bytes().startswith(PNG_SIGNATURE)
     summary = json.loads((tiny_dir / "scaling.json").read_text())
     rows = {(r["method"], r["n_predators"]): r for r in summary["rows"]}

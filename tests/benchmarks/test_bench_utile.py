@@ -51,8 +51,10 @@ def _summary(out):
 def test_utile_runs_are_stored_with_their_statistics_and_learned_set(utile_dir):
     assert sorted(p.name for p in (utile_dir / "runs").iterdir()) == sorted(
         f"{m}-{r}.npz" for m in ("sparse", "utile") for r in range(RUNS))
-    for name in REPORT_FILES + UTILE_REPORTS:
-        assert (utile_dir / name).is_file()
+    # exactly the files the --out check guards (report.REPORTS), beside protocol.json and runs/
+    assert sorted(p.name for p in utile_dir.iterdir()) == sorted(("protocol.json", "runs") + REPORT_FILES
+                                                                 + UTILE_REPORTS)
+    assert set(REPORT_FILES + UTILE_REPORTS) == set(report.REPORTS)
     assert (utile_dir / "utile_states.png").read_bytes().startswith(PNG_SIGNATURE)
     env = PredatorPreyEnv()
     for r in range(RUNS):

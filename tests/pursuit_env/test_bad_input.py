@@ -430,6 +430,17 @@ def test_group_contexts_refuse_groups_of_no_table(group):
             call()
 
 
+def test_group_contexts_without_pairs_refuse_a_pair_and_differ_from_those_with():
+    singles = GroupContexts(3, pairs=False)
+    assert singles.groups == [] and singles.count((1,)) == 99
+    for call in (lambda: singles.count((0, 1)), lambda: singles.index([1, 0, 2, 0, 3, 0], (0, 1))):
+        with pytest.raises(ValueError, match=r"group must be a predator \(i,\) \(these contexts have no pairs: "
+                                             r"pairs=False\) of 3, got \(0, 1\)"):
+            call()
+    assert singles != GroupContexts(3) and hash(singles) != hash(GroupContexts(3))
+    assert "pairs=False" in repr(singles)
+
+
 def test_group_contexts_refuse_a_state_of_another_game_and_bad_arguments():
     with pytest.raises(ValueError, match="a state of 3 predators has 6 coordinates"):
         GroupContexts(3, whole_state=True).index([1, 0, 2, 0, 3, 0, 4, 0], (0, 1))

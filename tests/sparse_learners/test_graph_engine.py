@@ -100,6 +100,36 @@ def test_the_model_compiles_only_its_own_coordination_and_contexts():
     assert model.coordination_graph(coordinating_pairs, GroupContexts(4)) is None
     assert model.coordination_graph(coordinating_pairs, GroupContexts(3, grid_size=5)) is None
     assert model.coordination_graph(coordinating_pairs, None) is None
+    singles = GroupContexts(3, pairs=False)
+    assert [tuple(p) for p in model.coordination_graph(coordinating_pairs, singles).pairs] == [(0, 1), (0, 2), (1, 2)]
+    never = functools.partial(coordinating_pairs, distance=-1)
+    for context in (singles, GroupContexts(3)):
+        assert model.coordination_graph(never, context).pairs.shape == (0, 2)  # no pair is ever within -1
+
+
+def test_singles_only_contexts_hold_il_alone_and_learn_the_tables_of_the_full_ones():
+    """Independent learners at n = 3 (the scaling study's IL): pairs at distance -1 with
+    GroupContexts(3, pairs=False) allocate the three single tables only (3 x 99 x 5 values),
+    and learn them bit for bit as the full contexts' learner learns its single tables (whose
+    pair tables stay untouched), with the same statistics, in both backends."""
+    never = functools.partial(coordinating_pairs, distance=-1)
+    results = []
+    for pairs in (False, True):
+        for backend in ("python", "compiled"):
+            env = PredatorPreyEnv(n_predators=3, max_cycles=300)
+            learner = CoordinationGraphLearners(env, coordination=never, context=GroupContexts(3, pairs=pairs), seed=4)
+            results.append((learner, learner.learn(env, 4, backend=backend),
+                            learner.evaluate(env, episodes=3, max_steps=100, seed=1, backend=backend)))
+    singles = results[0][0]
+    assert singles.groups == [(0,), (1,), (2,)] and singles.n_values == 3 * 99 * 5
+    assert results[2][0].n_values == 3 * 99 * 5 + 3 * 9702 * 25
+    for learner, stats, evaluation in results[1:]:
+        assert_same_stats(stats, results[0][1])
+        assert_same_stats(evaluation, results[0][2])
+        for g in range(3):
+            assert learner._tables[g].tobytes() == singles._tables[g].tobytes()
+        assert all((t == 0).all() for t in learner._tables[3:])
+    assert (singles._tables[0] != 0).sum() > 50
 
 
 # -- generic loop and engine on the pursuit game --
