@@ -431,8 +431,9 @@ def _main(argv, sigterm):
               file=sys.stderr)
         return 1
     except MemoryError:
-        print("pursuit-bench: error: out of memory (docs/scaling.md gives each method's table sizes); finished runs"
-              " are kept, rerun to resume", file=sys.stderr)
+        print("pursuit-bench: error: out of memory (the tables, or the runs and evaluations the counts ask for;"
+              " docs/scaling.md gives each method's table sizes); finished runs are kept, rerun to resume",
+              file=sys.stderr)
         return 1
     return 0
 

@@ -211,10 +211,10 @@ CSV_FIELDS = ("method", "n_predators", "runs", "final_capture_time", "ci95_low",
 
 def _is_paper_protocol(protocol):
     """200,000 episodes x 10 runs, evaluated as the paper evaluates: every 500 episodes, 5 greedy
-    episodes from each of 100 starts (the 1,000-step caps on training and evaluation episodes
-    are ours either way, docs/scaling.md)."""
+    episodes from each of 100 starts; training and evaluation episodes capped at no fewer than
+    our default 1,000 steps (the paper caps neither; docs/scaling.md)."""
     return (protocol.episodes, protocol.runs, protocol.eval_every, protocol.starts, protocol.repeats) == (
-        200_000, 10, 500, 100, 5)
+        200_000, 10, 500, 100, 5) and min(protocol.eval_cap, protocol.max_cycles) >= 1_000
 
 
 def summarize(protocol, results, wall_time_s):
@@ -249,7 +249,10 @@ def summarize(protocol, results, wall_time_s):
 
 
 def _mdp_refusal(protocol, n):
-    return f"not run: needs {mdp_values(n) * _BYTES_PER_VALUE / 1e9:.3g} GB > {protocol.mdp_memory_gb:g} GB"
+    needs, digits = mdp_values(n) * _BYTES_PER_VALUE / 1e9, 3
+    while float(f"{needs:.{digits}g}") <= protocol.mdp_memory_gb and digits < 17:  # never "needs 0.941 > 0.941"
+        digits += 1
+    return f"not run: needs {needs:.{digits}g} GB > {protocol.mdp_memory_gb:g} GB"
 
 
 def scaling_csv(summary):
@@ -298,11 +301,12 @@ def scaling_png(summary):
 
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 4.2), dpi=110)
     for method in summary["protocol"]["methods"]:
-        rows = [r for r in summary["rows"] if r["method"] == method]
+        rows = sorted((r for r in summary["rows"] if r["method"] == method), key=lambda r: r["n_predators"])
         if method != "manual":
             ran = [r for r in rows if r["runs"]]
-            left.plot([r["n_predators"] for r in ran], [r["n_values"] for r in ran], "o-", color=COLORS[method],
-                      label=LABELS[method])
+            if ran:  # a method with no point gets no legend entry
+                left.plot([r["n_predators"] for r in ran], [r["n_values"] for r in ran], "o-", color=COLORS[method],
+                          label=LABELS[method])
             needed = [r for r in rows if not r["runs"]]
             if needed:
                 left.plot([r["n_predators"] for r in needed], [r["n_values"] for r in needed], "x:",

@@ -298,3 +298,20 @@ def test_a_full_disk_is_one_line_and_keeps_the_finished_runs(baseline_dir, tmp_p
     monkeypatch.setattr(runner, "save_run", real)
     assert bench("reproduce", *SMALL, "--workers", "1", "--out", out) == 0
     assert (out / "curves.csv").read_bytes() == (baseline_dir / "curves.csv").read_bytes()
+
+
+def test_running_out_of_memory_is_one_line_and_keeps_the_finished_runs(tmp_path, monkeypatch, capsys):
+    out, real, started = tmp_path / "out", protocol_module.run, []
+
+    def exhausting(protocol, method, run_index):
+        started.append((method, run_index))
+        if len(started) > 1:
+            raise MemoryError
+        return real(protocol, method, run_index)
+
+    monkeypatch.setattr(protocol_module, "run", exhausting)
+    assert bench("reproduce", *SMALL, "--workers", "1", "--out", out) == 1
+    line = one_error_line(capsys.readouterr().err)
+    assert line.startswith("pursuit-bench: error: out of memory (the tables, or the runs and evaluations the counts")
+    assert line.endswith("finished runs are kept, rerun to resume")
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["IL-0.npz"]

@@ -3,6 +3,7 @@ and the report's fields on constructed results."""
 
 import json
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -63,7 +64,9 @@ def test_tiny_study_writes_every_row_with_exact_value_counts(tiny_dir):
 
 @pytest.mark.parametrize("change, paper", [({}, True), ({"runs": 5}, False), ({"episodes": 20_000}, False),
                                            ({"eval_every": 1000}, False), ({"starts": 10}, False),
-                                           ({"repeats": 1}, False)])
+                                           ({"repeats": 1}, False), ({"eval_cap": 5}, False),
+                                           ({"max_cycles": 999, "eval_cap": 999}, False),
+                                           ({"max_cycles": 100_000}, True)])
 def test_only_the_papers_training_and_evaluation_is_called_the_papers_protocol(change, paper):
     protocol = scaling.ScalingProtocol(**{"episodes": 200_000, "runs": 10, **change})
     assert scaling._is_paper_protocol(protocol) is paper
@@ -157,6 +160,35 @@ def test_summary_of_constructed_results():
     assert rows["manual", 4]["final_capture_time"] == 13.0 and rows["manual", 4]["n_values"] is None
     table = scaling.scaling_md(summary)
     assert "| CG | 2 | 12.00 |" in table and "| MDP | 4 |" in table
+
+
+def test_an_mdp_refusal_never_prints_its_need_equal_to_the_cap():
+    # n = 3 needs 0.9411 GB (117,636,750 values x 8 bytes): at 3 digits that would read "0.941 > 0.941"
+    assert scaling._mdp_refusal(scaling.ScalingProtocol(mdp_memory_gb=0.941), 3) == "not run: needs 0.9411 GB > 0.941 GB"
+    assert scaling._mdp_refusal(scaling.ScalingProtocol(), 4) == "not run: needs 452 GB > 8 GB"
+
+
+def test_the_default_studys_figure_is_drawn_again_from_its_json_byte_for_byte():
+    """docs/figures/scaling.png is scaling_png of docs/figures/scaling.json (the default study)."""
+    docs = Path(__file__).parents[2] / "docs" / "figures"
+    summary = json.loads((docs / "scaling.json").read_text())
+    assert scaling.scaling_png(summary) == (docs / "scaling.png").read_bytes()
+
+
+def test_the_figure_draws_each_method_in_order_of_n_and_names_only_methods_it_draws(monkeypatch):
+    """Rows given for n = 4, 2, 3 are drawn as for 2, 3, 4; MDP, with no run, has no legend entry."""
+    import matplotlib.axes
+
+    protocol = scaling.ScalingProtocol(n_predators=(4, 2, 3), methods=("CG", "MDP"), episodes=10, eval_every=10,
+                                       runs=1, mdp_memory_gb=0)
+    results = _run("CG", 4, [30.0], 8) + _run("CG", 2, [10.0], 7) + _run("CG", 3, [20.0], 6)
+    summary = scaling.summarize(protocol, results, 1.0)
+    drawn, real = [], matplotlib.axes.Axes.plot
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", lambda self, x, y, *a, **k: drawn.append(
+        (list(x), k.get("label"))) or real(self, x, y, *a, **k))
+    scaling.scaling_png(summary)
+    assert drawn == [([2, 3, 4], "Coordination graph"), ([2, 3, 4], "Coordination graph"),
+                     ([2, 3, 4], "MDP learners (needed, not run)")]
 
 
 def test_the_default_study_runs_mdp_wherever_its_table_fits():
