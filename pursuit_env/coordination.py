@@ -22,6 +22,7 @@ def _relative_cells(state, grid_size):
     ValueError naming the problem unless ``state`` is a state of at least two predators on
     this grid (integer coordinates in ``[0, grid_size)``, no two predators on one cell; one
     on the prey's cell, as after a capture, is allowed)."""
+    grid_size = rules.checked_grid_size(grid_size)
     values = list(state) if np.ndim(state) == 1 else None
     if values is None or len(values) < 4 or len(values) % 2 or not all(
             isinstance(v, Integral) and not isinstance(v, (bool, np.bool_)) and 0 <= v < grid_size for v in values):
@@ -87,9 +88,11 @@ def group_context(state, group, grid_size=10):
     predator on the prey (after a capture: no index).
     """
     cells = _relative_cells(state, grid_size)
+    group = list(group)
+    integers = all(isinstance(i, Integral) and not isinstance(i, (bool, np.bool_)) for i in group)
+    if not group or not integers or len(set(group)) < len(group) or not all(0 <= i < len(cells) for i in group):
+        raise ValueError(f"group must list distinct predator indices in [0, {len(cells)}), got {tuple(group)!r}")
     group = [int(i) for i in group]
-    if not group or len(set(group)) < len(group) or not all(0 <= i < len(cells) for i in group):
-        raise ValueError(f"group must list distinct predator indices in [0, {len(cells)}), got {group!r}")
     relative = [cells[i] for i in group]
     if 0 in relative:
         raise ValueError(f"no group context with a predator on the prey (after a capture): state {state!r}")
@@ -134,9 +137,8 @@ class GroupContexts:
     def __init__(self, n_predators, grid_size=10, *, whole_state=False, pairs=True):
         if isinstance(n_predators, bool) or not isinstance(n_predators, Integral) or n_predators < 2:
             raise ValueError(f"n_predators must be an integer >= 2, got {n_predators!r}")
-        if isinstance(grid_size, bool) or not isinstance(grid_size, Integral) or grid_size < 3:
-            raise ValueError(f"grid_size must be an integer >= 3, got {grid_size!r}")
-        self.n_predators, self.grid_size, self.whole_state = int(n_predators), int(grid_size), bool(whole_state)
+        self.n_predators, self.grid_size = int(n_predators), rules.checked_grid_size(grid_size)
+        self.whole_state = bool(whole_state)
         self.pairs = bool(pairs)
         self.groups = list(combinations(range(self.n_predators), 2)) if self.pairs else []
 

@@ -119,8 +119,7 @@ class PredatorPreyEnv(ParallelEnv):
         capture_support=1,
         exact_state_limit=EXACT_STATE_LIMIT,
     ):
-        if isinstance(grid_size, bool) or not isinstance(grid_size, Integral) or grid_size < 3:
-            raise ValueError(f"grid_size must be an integer >= 3, got {grid_size!r}")
+        rules.checked_grid_size(grid_size)
         if isinstance(n_predators, bool) or not isinstance(n_predators, Integral) or n_predators < 2:
             raise ValueError(f"n_predators must be an integer >= 2, got {n_predators!r}")
         grid_size, n_predators = int(grid_size), int(n_predators)  # no fixed-width numpy arithmetic below
@@ -213,9 +212,10 @@ class PredatorPreyEnv(ParallelEnv):
         # Copies and pickles drop the addresses of np_random's state (see step): a copy's
         # generator is another object, at another address. And the compiled model, which
         # holds compiled functions that do not pickle (compiled_model rebuilds it), and the
-        # observation tables, shared by the envs of a process (__setstate__ finds them).
+        # observation tables, shared by the envs of a process (__setstate__ finds them). And a
+        # "human" window (it holds the pygame module): a copy opens its own when it renders.
         return {**self.__dict__, "_stream": None, "_model_cache": None, "_observation_table": None,
-                "_state_table": None, "_scratch": None}
+                "_state_table": None, "_scratch": None, "_window": None}
 
     def __setstate__(self, state):
         self.__dict__.update(state)

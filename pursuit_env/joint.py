@@ -31,9 +31,23 @@ class PredatorPreyJointEnv(gymnasium.Env):
     def reset(self, *, seed=None, options=None):
         self.game._validated_reset(options)  # reject bad options before reseeding
         super().reset(seed=seed)
-        self.game.np_random = self.np_random  # one stream: Gymnasium's seeding drives the game
+        self._share_generator()
         _, infos = self.game.reset(options=options)
         return self.game.state(), self._info(infos, dict.fromkeys(self.game.possible_agents, 0.0))
+
+    @property
+    def np_random(self):
+        """Gymnasium's generator, which the game draws from (one stream; setting it sets the game's too)."""
+        return gymnasium.Env.np_random.fget(self)
+
+    @np_random.setter
+    def np_random(self, value):
+        gymnasium.Env.np_random.fset(self, value)
+        self._share_generator()
+
+    def _share_generator(self):
+        """Hand this view's generator and its seed to the game: Gymnasium's seeding drives it."""
+        self.game.np_random, self.game.np_random_seed = self.np_random, self.np_random_seed
 
     def step(self, action):
         # The elements go to the ParallelEnv as they are, which checks each (a list's bool is

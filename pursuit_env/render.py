@@ -74,12 +74,17 @@ def require_pygame():
 
 
 class HumanWindow:
-    """A pygame window showing :func:`rgb_array` frames."""
+    """A pygame window showing :func:`rgb_array` frames. pygame has one display a process, so
+    the windows of a process share it (each frame drawn whole); it is closed, and pygame quit,
+    when the last of them closes."""
+
+    _open = 0  # windows of this process not yet closed
 
     def __init__(self, grid_size, fps):
         pygame = require_pygame()
         self._pygame = pygame
         pygame.init()
+        HumanWindow._open += 1
         size = grid_size * CELL_PIXELS
         self._screen = pygame.display.set_mode((size, size))
         pygame.display.set_caption("predator_prey_v0")
@@ -95,5 +100,7 @@ class HumanWindow:
         self._clock.tick(self._fps)
 
     def close(self):
-        self._pygame.display.quit()
-        self._pygame.quit()
+        HumanWindow._open -= 1
+        if HumanWindow._open == 0:  # pygame.quit would close the display of the windows still open
+            self._pygame.display.quit()
+            self._pygame.quit()

@@ -417,6 +417,14 @@ def n_states_of(grid_size, n_predators):
     return count
 
 
+def checked_grid_size(grid_size):
+    """``grid_size`` as an int, or ``ValueError`` unless it is an integer >= 3 (on a smaller
+    torus a cell's four neighbours are not four distinct cells)."""
+    if isinstance(grid_size, bool) or not isinstance(grid_size, Integral) or grid_size < 3:
+        raise ValueError(f"grid_size must be an integer >= 3, got {grid_size!r}")
+    return int(grid_size)
+
+
 def checked_capture_support(capture_support, n_predators):
     """``capture_support`` as an int, or ``ValueError`` unless it is an integer in
     ``[0, min(n_predators - 1, 3)]``: a mover's supporters are other predators standing on

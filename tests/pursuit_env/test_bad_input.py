@@ -430,6 +430,21 @@ def test_group_contexts_refuse_groups_of_no_table(group):
             call()
 
 
+@pytest.mark.parametrize("group", [(0.9, 1.7), ("0", "2"), (True, 2), (np.bool_(False), 1)])
+def test_group_context_refuses_indices_that_are_no_integers(group):
+    with pytest.raises(ValueError, match=r"group must list distinct predator indices in \[0, 3\)"):
+        group_context(np.array([1, 0, 2, 0, 5, 5]), group)
+
+
+@pytest.mark.parametrize("grid_size", [2, 2.0, True, "10"])
+def test_the_state_functions_refuse_a_grid_the_env_refuses(grid_size):
+    for call in (lambda: manual_policy([1, 0, 1, 1], grid_size=grid_size),
+                 lambda: coordinating_pairs([1, 0, 1, 1], grid_size=grid_size),
+                 lambda: group_context([1, 0, 1, 1], (0,), grid_size=grid_size)):
+        with pytest.raises(ValueError, match="grid_size must be an integer >= 3"):
+            call()
+
+
 def test_group_contexts_without_pairs_refuse_a_pair_and_differ_from_those_with():
     singles = GroupContexts(3, pairs=False)
     assert singles.groups == [] and singles.count((1,)) == 99
@@ -448,3 +463,27 @@ def test_group_contexts_refuse_a_state_of_another_game_and_bad_arguments():
         with pytest.raises(ValueError, match="grid_size must be an integer >= 3"):
             GroupContexts(3, **kwargs)
     assert GroupContexts(np.int64(3)) == GroupContexts(3)  # numpy integers, as the env takes them
+
+
+# -- the AEC env --
+
+@pytest.mark.parametrize("make", ["env", "raw_env"])
+@pytest.mark.parametrize("n", [2, 3])
+def test_aec_env_refuses_a_bad_action_at_its_own_step_and_plays_on(make, n):
+    """Each agent's action is checked when given (PettingZoo's conversion alone stored it and
+    failed at the last agent's step, naming the first, and then at every step until reset)."""
+    from pursuit_env import predator_prey_v0
+
+    env, twin = (getattr(predator_prey_v0, make)(n_predators=n) for _ in range(2))
+    env.reset(seed=3)
+    twin.reset(seed=3)
+    for k in range(n):
+        agent = f"predator_{k}"
+        assert env.agent_selection == agent
+        bad = (TypeError, AssertionError) if make == "env" else TypeError  # env: PettingZoo's bounds check first
+        with pytest.raises(bad, match=f"action for {agent} must be an integer|action is not in action space"):
+            env.step(True)
+        assert env.agent_selection == agent  # refused, nothing stored
+        env.step(k % 5)
+        twin.step(k % 5)
+    assert env.unwrapped.positions == twin.unwrapped.positions and env.rewards == twin.rewards

@@ -21,7 +21,6 @@ import numpy as np
 import pettingzoo
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
 with warnings.catch_warnings():
     # Importing pettingzoo.test loads its example envs through PettingZoo's own deprecated
@@ -127,7 +126,7 @@ def _far_apart_parallel_env(n=2, **kwargs):
 
 
 def _far_apart_env(n=2, **kwargs):
-    return predator_prey_v0.wrap_aec(parallel_to_aec_wrapper(_far_apart_parallel_env(n, **kwargs)))
+    return predator_prey_v0.wrap_aec(predator_prey_v0.CheckedParallelToAEC(_far_apart_parallel_env(n, **kwargs)))
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 8])

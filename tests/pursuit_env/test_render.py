@@ -104,6 +104,33 @@ def test_human_mode(monkeypatch):
     env.close()  # closing twice is harmless
 
 
+def test_closing_one_human_env_leaves_another_drawing_and_a_copy_opens_its_own(monkeypatch):
+    """pygame has one display a process: it is quit when the last window closes, not the first."""
+    import copy
+    import pickle
+
+    pygame = pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    first, second = (PredatorPreyEnv(render_mode="human", prey_stay_probability=1.0) for _ in range(2))
+    for env in (first, second):
+        env.metadata = {**env.metadata, "render_fps": 1000}
+    try:
+        first.reset(seed=0)
+        second.reset(seed=1, options={"positions": {"prey": (2, 1), P0: (0, 0), P1: (9, 9)}})
+        twin = copy.deepcopy(second)  # drops the window (it holds the pygame module)
+        assert twin._window is None and pickle.loads(pickle.dumps(second))._window is None
+        first.close()
+        second.step({P0: 4, P1: 0})  # draws: the display is still open
+        shown = np.transpose(pygame.surfarray.array3d(pygame.display.get_surface()), (1, 0, 2))
+        np.testing.assert_array_equal(shown, render_module.rgb_array(second._cells, second.grid_size))
+        twin.step({P0: 4, P1: 0})
+        assert twin._window is not None and twin._cells == second._cells
+    finally:
+        for env in (first, second, twin):
+            env.close()
+    assert render_module.HumanWindow._open == 0 and not pygame.display.get_init()
+
+
 def test_human_mode_without_pygame(monkeypatch):
     monkeypatch.setitem(sys.modules, "pygame", None)  # import pygame -> ImportError
     env = PredatorPreyEnv(render_mode="human")  # constructible, as PettingZoo's render_test needs

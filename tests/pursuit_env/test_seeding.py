@@ -291,3 +291,17 @@ def test_pickle_after_the_compiled_model_was_built():
     twin = pickle.loads(pickle.dumps(env))
     assert twin.positions == env.positions and twin.grid_size == 5
     assert twin.compiled_model().n_states == model.n_states
+
+
+def test_joint_env_generator_set_by_hand_is_the_games():
+    """Setting np_random on the Gymnasium view sets the game's (one stream), and a seeded reset
+    gives the game the seed too."""
+    joint = PredatorPreyJointEnv()
+    joint.reset(seed=5)
+    assert joint.game.np_random is joint.np_random and joint.game.np_random_seed == joint.np_random_seed == 5
+    replaced = np.random.default_rng(123)
+    joint.np_random = replaced
+    assert joint.game.np_random is replaced and joint.game.np_random_seed == joint.np_random_seed == -1
+    before = replaced.bit_generator.state
+    joint.step([0, 0])  # the prey's move draws from it
+    assert replaced.bit_generator.state != before
