@@ -415,6 +415,10 @@ def _main(argv, sigterm):
         for name, protocol in variants.items():  # every setting's --out before any runs
             check_out(args.out / name, protocol)
             check_ours(args.out / name, report_module.REPORTS)
+        if args.command == "sensitivity" and (args.out / "sensitivity.md").exists() and not (
+                args.out / "default" / "protocol.json").exists():  # written only after its default setting
+            raise BenchError(f"--out {args.out} holds sensitivity.md but no default/protocol.json of pursuit-bench;"
+                             " use a new or empty directory")
         if args.command == "reproduce":
             reproduce(args, variants[""], args.out)
         else:

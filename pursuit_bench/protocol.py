@@ -12,6 +12,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 
@@ -83,6 +84,10 @@ class Protocol:
             raise ValueError(f"--relocate-on-collision must be true or false, got {self.relocate_on_collision!r}")
         if self.greedy_ties not in GREEDY_TIES:
             raise ValueError(f"--greedy-ties must be one of {', '.join(GREEDY_TIES)}, got {self.greedy_ties!r}")
+        for name in ("initial_q", "utile_significance", "utile_min_gain"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, Real):  # the CLI's are floats; Python callers'
+                raise ValueError(f"--{name.replace('_', '-')} must be a number, got {value!r}")
         if not math.isfinite(self.initial_q):
             raise ValueError(f"--initial-q must be a finite number, got {self.initial_q!r}")
         if not 0.0 < self.utile_significance < 1.0:  # also refuses nan

@@ -125,16 +125,20 @@ def load_run(runs_dir, method, run):
             result = {k: archive[k] for k in archive.files}
         result["method"], result["run"] = str(result["method"]), int(result["run"])
         result["n_values"], result["wall_time_s"] = int(result["n_values"]), float(result["wall_time_s"])
-        if "n_statistics" in result:  # utile runs
+        if method == "utile":
             result["n_statistics"] = int(result["n_statistics"])
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
         return None
-    return result
+    # A file missing a field the reports read is damaged too: rerun, not a traceback in the report.
+    needed = {"episode", "capture_time", "capped"} | ({"coordinated_states"} if method == "utile" else set())
+    return result if needed <= set(result) else None
 
 
 def run_all(protocol, out, *, workers=None, backend="local", ray_address=None, quiet=False):
     """Every task ``(method, run)`` of ``protocol.tasks()``, run by ``protocol.run_task``, finished
-    ones loaded from ``out``; returns the results in task order."""
+    ones loaded from ``out``; returns the results in task order. A protocol that fails its
+    ``validate()`` is refused (``ValueError``) before ``out`` is touched."""
+    protocol.validate()
     runs_dir = prepare_out(out, protocol)
     tasks = protocol.tasks()
     results = {task: load_run(runs_dir, *task) for task in tasks}

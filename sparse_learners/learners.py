@@ -361,6 +361,8 @@ class TabularLearners:
         "terminated": bool (episodes,)}`` (``returns``: the global reward summed).
         """
         _check_count("episodes", episodes)
+        if callback is not None and not callable(callback):
+            raise TypeError(f"callback must be None or callable(learner, episode, stats), got {callback!r}")
         self._check_env(env)
         model = self._model(env, backend)
         stats = _empty_stats(episodes)

@@ -261,7 +261,7 @@ class UtileCoordinationLearners(TabularLearners):
     def coordinated_states(self):
         """The states made coordinated so far, as a :class:`CoordinatedStates` predicate."""
         return CoordinatedStates([key for key, (c, _) in self._rows.items() if c], self._state_space,
-                                 self._encode_state, key=self.key)
+                                 self._encode_state, key=self.key, custom_keys=self._custom_keys)
 
     def test_coordination(self):
         """Test every uncoordinated state now (see :func:`coordination_test`) and coordinate
@@ -422,15 +422,21 @@ class CoordinatedStates:
     (tuples of ints: what the learner's key encoder makes of ``env.state()``, or of the tuple
     of observations with ``key="observations"``). Iterating
     yields the states in key order, decoded for ``Discrete`` (an int) and ``MultiDiscrete``
-    (an int64 array of the space's shape) state spaces, else as keys.
+    (an int64 array of the space's shape) state spaces, else as keys; keys of a custom
+    ``state_encoder`` (``custom_keys``, by default whether one is given) are not states and are
+    yielded as keys. With such a space, keys that are no state of it are a ``ValueError``.
     """
 
-    def __init__(self, keys, state_space=None, state_encoder=None, *, key="state"):
+    def __init__(self, keys, state_space=None, state_encoder=None, *, key="state", custom_keys=None):
         if key not in SHARED_KEYS:
             raise ValueError(f"key must be one of {list(SHARED_KEYS)}, got {key!r}")
         self.key = key
         self._keys = frozenset(tuple(int(v) for v in k) for k in keys)
-        self._space = state_space
+        self.custom_keys = state_encoder is not None if custom_keys is None else bool(custom_keys)
+        self._space = None if self.custom_keys else state_space
+        unfit = _keys_unfit(self._keys, self._space) if key == "state" else None
+        if unfit is not None:
+            raise ValueError(unfit)
         if state_encoder is not None:
             self._encode = state_encoder
         elif state_space is not None:
@@ -469,7 +475,8 @@ class CoordinatedStates:
         width = len(keys[0]) if keys else 0
         if any(len(k) != width for k in keys):
             raise ValueError("keys of different lengths cannot be saved as one array")
-        meta = {"format_version": STATES_FORMAT_VERSION, "class": type(self).__name__, "key": self.key}
+        meta = {"format_version": STATES_FORMAT_VERSION, "class": type(self).__name__, "key": self.key,
+                "custom_keys": self.custom_keys}
         with open(path, "wb") as f:
             np.savez(f, meta=np.array(json.dumps(meta)), keys=np.array(keys, dtype=np.int64).reshape(len(keys), width))
 
@@ -477,7 +484,8 @@ class CoordinatedStates:
     def load(cls, path, env=None, *, state_encoder=None):
         """Read a set written by :meth:`save`; ``env`` gives the state space (for the
         predicate's encoding and the decoded states), or for a set of ``key="observations"``
-        the agents' observation spaces. ``ValueError`` on a bad file."""
+        the agents' observation spaces. ``ValueError`` on a bad file, on keys that are no states
+        of ``env``'s state space, and on a set of a custom ``state_encoder`` loaded without one."""
         try:
             with np.load(path, allow_pickle=False) as archive:
                 meta = json.loads(str(archive["meta"]))
@@ -493,12 +501,35 @@ class CoordinatedStates:
         key = meta.get("key", "state")  # archives from before the key was recorded hold states
         if key not in SHARED_KEYS:
             raise ValueError(f"{path}: unknown key {key!r}")
+        custom = bool(meta.get("custom_keys", False))
+        if custom and state_encoder is None:
+            raise ValueError(f"{path}: saved with a custom state_encoder; pass the same to load()")
         space = None
         if env is not None and key == "state":
             space = _state_space(env)
         elif env is not None and state_encoder is None:
             state_encoder = shared_key_encoder(env, key, list(env.possible_agents))
-        return cls([tuple(k) for k in keys.tolist()], space, state_encoder, key=key)
+        try:
+            return cls([tuple(k) for k in keys.tolist()], space, state_encoder, key=key, custom_keys=custom)
+        except ValueError as error:
+            raise ValueError(f"{path}: {error}") from error
+
+
+def _keys_unfit(keys, space):
+    """Why ``keys`` (tuples of ints) are not all states of a ``Discrete`` or ``MultiDiscrete``
+    ``space``, or None (also for other spaces, whose keys this does not decode)."""
+    if not keys or not isinstance(space, (spaces.Discrete, spaces.MultiDiscrete)):
+        return None
+    low = np.ravel(space.start).astype(np.int64)
+    high = low + np.ravel(space.n if isinstance(space, spaces.Discrete) else space.nvec).astype(np.int64)
+    widths = sorted({len(k) for k in keys})
+    if widths != [low.size]:
+        return f"keys of {widths} values, but a state of {space} has {low.size}"
+    array = np.array(sorted(keys), dtype=np.int64)
+    outside = ~((array >= low) & (array < high)).all(axis=1)
+    if outside.any():
+        return f"key {tuple(int(v) for v in array[outside.argmax()])} is no state of {space}"
+    return None
 
 
 def _uncoordinated(state):

@@ -110,6 +110,16 @@ def test_a_missing_utile_run_is_recomputed_identically_and_nothing_else(utile_di
         assert (utile_copy / name).read_bytes() == (utile_dir / name).read_bytes()
 
 
+def test_a_utile_run_file_without_its_learned_set_is_recomputed(utile_dir, utile_copy, calls):
+    path = utile_copy / "runs" / "utile-0.npz"
+    stored = load_npz(path)
+    del stored["coordinated_states"]
+    np.savez(path, **stored)
+    assert bench("reproduce", *SMALL, "--methods", "sparse,utile", "--out", utile_copy) == 0
+    assert calls == [("utile", 0)]
+    assert (utile_copy / "utile.md").read_bytes() == (utile_dir / "utile.md").read_bytes()
+
+
 def test_a_finished_utile_out_computes_nothing(utile_copy, calls):
     assert bench("reproduce", *SMALL, "--methods", "sparse,utile", "--out", utile_copy) == 0
     assert calls == []
@@ -278,3 +288,16 @@ def test_coordinated_fractions_bins_constructed_states():
 
 def test_coordinated_states_png_is_a_png_of_every_run():
     assert report.coordinated_states_png([set(), set(sorted(HAND)[:5])]).startswith(PNG_SIGNATURE)
+
+
+@pytest.mark.parametrize("field, value", [("utile_min_gain", True), ("utile_significance", "0.05"),
+                                          ("initial_q", [0.0])])
+def test_a_protocol_of_bad_types_is_refused_by_run_all_before_anything_is_written(tmp_path, field, value):
+    from pursuit_bench.runner import run_all
+
+    protocol = Protocol(**{field: value})
+    with pytest.raises(ValueError, match=f"--{field.replace('_', '-')} must be a number"):
+        protocol.validate()
+    with pytest.raises(ValueError, match="must be a number"):
+        run_all(protocol, tmp_path / "out", quiet=True)
+    assert not (tmp_path / "out").exists()

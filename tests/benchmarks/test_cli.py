@@ -530,6 +530,22 @@ def test_sensitivity_varies_one_choice_at_a_time_with_one_directory_per_setting(
         assert curve_lines(out / name) != curve_lines(out / "default")
 
 
+def test_sensitivity_refuses_a_sensitivity_md_it_did_not_write_and_resumes_into_its_own(tmp_path, capsys):
+    out = tmp_path / "sens"
+    out.mkdir()
+    (out / "sensitivity.md").write_text("my notes")
+    argv = ("sensitivity", *SMALL, "--methods", "manual", "--initial-q", "5", "--out", out)
+    assert bench(*argv) == 2
+    assert "holds sensitivity.md but no default/protocol.json" in one_error_line(capsys.readouterr().err)
+    assert sorted(p.name for p in out.iterdir()) == ["sensitivity.md"] and (out / "sensitivity.md").read_text() == (
+        "my notes")
+    (out / "sensitivity.md").unlink()
+    assert bench(*argv) == 0
+    table = (out / "sensitivity.md").read_bytes()
+    assert bench(*argv) == 0  # its own: resumed, the same table
+    assert (out / "sensitivity.md").read_bytes() == table
+
+
 def test_a_setting_whose_out_is_a_file_is_refused_before_anything_runs(tmp_path, capsys):
     out = tmp_path / "sens"
     out.mkdir()

@@ -259,6 +259,14 @@ def test_callback_once_per_episode_without_changing_the_result(backend):
     assert_same_stats({k: np.concatenate([first[k], stats[k]]) for k in stats}, ref)
 
 
+@pytest.mark.parametrize("backend", ["compiled", "python"])
+def test_a_callback_that_is_not_callable_is_refused_before_any_episode(backend):
+    learner, env = make("sparse_reward")
+    with pytest.raises(TypeError, match="callback must be None or callable"):
+        learner.learn(env, 3, callback="x", backend=backend)
+    assert learner.episodes_trained == 0 and not learner._joint_q.any() and not learner._ind_q.any()
+
+
 @pytest.fixture(scope="module")
 def evaluated_learner():
     learner, env = make("sparse_equal")

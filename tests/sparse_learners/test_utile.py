@@ -210,6 +210,35 @@ def test_learned_set_is_a_predicate_for_sparse_learners(tmp_path):
     assert CoordinatedStates.load(tmp_path / "states.npz")(np.array([keys[0][0]]))  # without env: int keys
 
 
+def test_a_set_of_custom_keys_iterates_keys_and_loads_only_with_its_encoder(tmp_path):
+    """A custom state_encoder's keys are not states: iterated as keys, and an archive of them is
+    refused by load() without the encoder (it would test membership with the default encoding)."""
+    env = walk_env()
+    shifted = lambda state: (int(state[0]) + 100,)  # noqa: E731
+    learner = UtileCoordinationLearners(env, **LEARNED, state_encoder=shifted)
+    learner.learn(env, 400)
+    states = learner.coordinated_states()
+    assert states.custom_keys and states.keys() and all(k[0] >= 100 for k in states.keys())
+    assert list(states) == states.keys() and all(states(S(k[0] - 100)) for k in states.keys())
+    states.save(tmp_path / "states.npz")
+    with pytest.raises(ValueError, match="saved with a custom state_encoder; pass the same to load"):
+        CoordinatedStates.load(tmp_path / "states.npz", env)
+    loaded = CoordinatedStates.load(tmp_path / "states.npz", env, state_encoder=shifted)
+    assert [loaded(S(k)) for k in range(16)] == [states(S(k)) for k in range(16)]
+
+
+@pytest.mark.parametrize("keys, match", [([(16,)], r"key \(16,\) is no state of MultiDiscrete\(\[16\]\)"),
+                                         ([(-1,)], r"key \(-1,\) is no state"),
+                                         ([(1, 2)], r"keys of \[2\] values, but a state of MultiDiscrete")])
+def test_keys_that_are_no_states_of_the_env_are_refused(tmp_path, keys, match):
+    env = walk_env()
+    CoordinatedStates(keys).save(tmp_path / "states.npz")  # no space given: nothing to check them against
+    with pytest.raises(ValueError, match=match):
+        CoordinatedStates.load(tmp_path / "states.npz", env)
+    with pytest.raises(ValueError, match=match):
+        CoordinatedStates(keys, env.state_space)
+
+
 def test_bad_files_are_refused(tmp_path):
     env = walk_env()
     path = tmp_path / "x.npz"
