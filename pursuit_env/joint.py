@@ -47,7 +47,8 @@ class PredatorPreyJointEnv(gymnasium.Env):
 
     def _share_generator(self):
         """Hand this view's generator and its seed to the game: Gymnasium's seeding drives it."""
-        self.game.np_random, self.game.np_random_seed = self.np_random, self.np_random_seed
+        self.game.np_random = self.np_random
+        self.game.np_random_seed = getattr(self, "np_random_seed", -1)  # Gymnasium < 1.0 keeps no seed
 
     def step(self, action):
         # The elements go to the ParallelEnv as they are, which checks each (a list's bool is

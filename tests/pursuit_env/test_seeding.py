@@ -5,6 +5,7 @@ import copy
 import pickle
 import threading
 
+import gymnasium
 import numba
 import numpy as np
 import pytest
@@ -296,12 +297,14 @@ def test_pickle_after_the_compiled_model_was_built():
 def test_joint_env_generator_set_by_hand_is_the_games():
     """Setting np_random on the Gymnasium view sets the game's (one stream), and a seeded reset
     gives the game the seed too."""
+    seeds = hasattr(gymnasium.Env, "np_random_seed")  # Gymnasium >= 1.0 (the oldest supported keeps none)
     joint = PredatorPreyJointEnv()
     joint.reset(seed=5)
-    assert joint.game.np_random is joint.np_random and joint.game.np_random_seed == joint.np_random_seed == 5
+    assert joint.game.np_random is joint.np_random
+    assert joint.game.np_random_seed == (5 if seeds else -1)
     replaced = np.random.default_rng(123)
     joint.np_random = replaced
-    assert joint.game.np_random is replaced and joint.game.np_random_seed == joint.np_random_seed == -1
+    assert joint.game.np_random is replaced and joint.game.np_random_seed == -1
     before = replaced.bit_generator.state
     joint.step([0, 0])  # the prey's move draws from it
     assert replaced.bit_generator.state != before
