@@ -19,6 +19,7 @@ is :class:`~sparse_learners.IndependentLearners`, the complete one
 :class:`~sparse_learners.MDPLearners` (tests/sparse_learners/test_graphs_learners.py).
 """
 
+import contextlib
 import json
 import math
 from numbers import Integral
@@ -27,9 +28,9 @@ import numpy as np
 from numba.core.errors import NumbaError
 
 from sparse_learners import engine, graphs, kernels
-from sparse_learners.learners import (_EXPLORATION, TabularLearners, _as_key, _checked_flag, _checked_key, _json_tuples,
-                                      encoded, shared_key_encoder, step_env)
-from sparse_learners.spaces import warn_generic_loop, wrapped_refusal
+from sparse_learners.learners import (_EXPLORATION, Setting, TabularLearners, _checked_flag, _checked_key, _json_tuples,
+                                      _restored_encoder, encoded, one_of, positive_integer, shared_key_spec, step_env)
+from sparse_learners.spaces import encoder_of, warn_generic_loop, wrapped_refusal
 
 MAXIMISERS = ("auto", "exact", "max_plus")
 
@@ -68,6 +69,10 @@ class CoordinationGraphLearners(TabularLearners):
             splits a next-state rule's value among its agents (see docs/learners.md).
     """
 
+    maximiser = Setting(one_of(MAXIMISERS))
+    enumeration_limit = Setting(positive_integer)
+    max_plus_iterations = Setting(positive_integer)
+
     def __init__(self, env, *, coordination, context=None, key=None, maximiser="auto",
                  enumeration_limit=graphs.ENUMERATION_LIMIT, max_plus_iterations=graphs.MAX_PLUS_ITERATIONS,
                  alpha=0.3, gamma=0.9, temperature=0.4, initial_q=0.0, exploration="boltzmann", epsilon=0.1,
@@ -75,21 +80,17 @@ class CoordinationGraphLearners(TabularLearners):
         self._configure(env, alpha, gamma, temperature, initial_q, exploration, epsilon, shares, greedy_ties, seed)
         if not callable(coordination):
             raise TypeError(f"coordination must be a callable returning the groups of a state, got {coordination!r}")
-        if maximiser not in MAXIMISERS:
-            raise ValueError(f"maximiser must be one of {list(MAXIMISERS)}, got {maximiser!r}")
-        for name, value in (("enumeration_limit", enumeration_limit), ("max_plus_iterations", max_plus_iterations)):
-            if isinstance(value, bool) or not isinstance(value, Integral) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        self.maximiser, self.enumeration_limit, self.max_plus_iterations = (maximiser, enumeration_limit,
+                                                                             max_plus_iterations)
         self._coordination, self._context = coordination, context
-        self.maximiser, self.enumeration_limit = maximiser, int(enumeration_limit)
-        self.max_plus_iterations = int(max_plus_iterations)
         self._context_kind = _context_kind(context)
         if self._exact_contexts and not all(hasattr(context, a) for a in ("groups", "count", "index")):
             raise TypeError("context must be None, a callable context(state, group) or an exact context object"
                             f" with groups, count(group) and index(state, group); got {context!r}")
         self.key = _checked_key(key, env, True)
-        self._encode_state = state_encoder or shared_key_encoder(env, self.key, self.agents)
         self._custom_keys = state_encoder is not None
+        self._key_specs = None if self._custom_keys else shared_key_spec(env, self.key, self.agents)
+        self._encode_state = state_encoder or encoder_of(self._key_specs)
         self._observation_keys = False
         self._situations = {}  # state key -> situation (see _situation_of)
         self._groups, self._group_index, self._shapes = [], {}, []
@@ -139,7 +140,7 @@ class CoordinationGraphLearners(TabularLearners):
         if groups != self._groups:
             return f"the context's groups are {groups[n:]}, the tables' {self._groups[n:]}"
         for g, group in enumerate(groups):
-            count = int(self.context.count(group))
+            count = self._context_count(group)
             if count != self._n_rows[g]:
                 return f"group {group} has a table of {self._n_rows[g]} rows, the context counts {count} for it"
         return None
@@ -151,11 +152,18 @@ class CoordinationGraphLearners(TabularLearners):
         self._groups.append(group)
         self._shapes.append(tuple(int(self.n_actions[i]) for i in group))
         width = math.prod(int(self.n_actions[i]) for i in group)
-        rows = int(self.context.count(group)) if self._exact_contexts else 0
+        rows = self._context_count(group) if self._exact_contexts else 0
         self._tables.append(np.full((rows, width), self.initial_q))
         self._weights.append(self._weights_of(self._tables[-1]))
         self._n_rows.append(rows)
         self._keys.append({})
+
+    def _context_count(self, group):
+        """The exact context's ``count(group)``, checked: a positive integer."""
+        count = self.context.count(group)
+        if isinstance(count, bool) or not isinstance(count, Integral) or count < 1:
+            raise ValueError(f"the context's count({group}) must be a positive integer, got {count!r}")
+        return int(count)
 
     def _weights_of(self, table):
         """The weights twin of a rule table: ``exp(rho / T)`` entry by entry (the kernels'
@@ -188,7 +196,9 @@ class CoordinationGraphLearners(TabularLearners):
             else:
                 raise ValueError(f"{where}: unknown agent {agent!r} in group {group!r}")
         normal = tuple(sorted(set(indices)))
-        if len(normal) != len(indices) or len(normal) < smallest:
+        if len(normal) != len(indices):
+            raise ValueError(f"{where}: group {group!r} names an agent twice")
+        if len(normal) < smallest:
             raise ValueError(f"{where}: a group needs at least {smallest} distinct agents, got {group!r}")
         return normal
 
@@ -227,6 +237,28 @@ class CoordinationGraphLearners(TabularLearners):
                 self._tables[g] = np.concatenate([table, extra])
                 self._weights[g] = np.concatenate([self._weights[g], self._weights_of(extra)])
         return row
+
+    @contextlib.contextmanager
+    def _rows_removed_on_error(self):
+        """Groups, rows and situations added inside the block are removed again if it raises,
+        so a refused call changes nothing (the tables' spare capacity stays, holding
+        ``initial_q``)."""
+        n_groups, n_rows, n_situations = len(self._groups), list(self._n_rows), len(self._situations)
+        n_keys = [len(keys) for keys in self._keys]
+        try:
+            yield
+        except BaseException:
+            for group in self._groups[n_groups:]:
+                del self._group_index[group]
+            for held in (self._groups, self._shapes, self._tables, self._weights, self._n_rows, self._keys):
+                del held[n_groups:]
+            self._n_rows[:] = n_rows
+            for keys, n in zip(self._keys, n_keys):
+                for key in list(keys)[n:]:
+                    del keys[key]
+            for key in list(self._situations)[n_situations:]:
+                del self._situations[key]
+            raise
 
     def _situation_of(self, state):
         """The situation of ``state`` (see :meth:`_situations_of`)."""
@@ -310,6 +342,18 @@ class CoordinationGraphLearners(TabularLearners):
         return graphs.max_plus(factors, agents, self.n_actions, uniforms, first_ties, self.max_plus_iterations,
                                check=False)
 
+    def _check_selectable(self, situation, mode):
+        """Refuse, before anything is drawn, a ``mode`` that :meth:`_select` cannot follow in
+        ``situation``: exact Boltzmann exploration of a component beyond ``enumeration_limit``."""
+        if mode != kernels.BOLTZMANN or self.maximiser != "exact":
+            return
+        for agents, _ in situation[1]:
+            size = math.prod(int(self.n_actions[i]) for i in agents)
+            if size > self.enumeration_limit:
+                raise ValueError(f"exact Boltzmann exploration enumerates a component's {size} joint actions,"
+                                 f" more than enumeration_limit={self.enumeration_limit}: raise the limit, use"
+                                 " maximiser='auto' (max-plus beliefs beyond it) or exploration='epsilon_greedy'")
+
     def _select(self, situation, uniforms, mode, actions_out):
         """Each component's joint action into ``actions_out``, with one uniform per agent
         (a component's exploration draws with its lowest agent's, as the kernels do)."""
@@ -318,11 +362,7 @@ class CoordinationGraphLearners(TabularLearners):
             factors = self._factors(rules, positions)
             u = uniforms[agents[0]]
             size = math.prod(int(self.n_actions[i]) for i in agents)
-            if mode == kernels.BOLTZMANN and size > self.enumeration_limit:
-                if self.maximiser == "exact":
-                    raise ValueError(f"exact Boltzmann exploration enumerates a component's {size} joint actions,"
-                                     f" more than enumeration_limit={self.enumeration_limit}: raise the limit, use"
-                                     " maximiser='auto' (max-plus beliefs beyond it) or exploration='epsilon_greedy'")
+            if mode == kernels.BOLTZMANN and size > self.enumeration_limit:  # not exact: _check_selectable
                 chosen = graphs.boltzmann_max_plus(factors, agents, self.n_actions, uniforms, self.temperature,
                                                    self.max_plus_iterations, check=False)
             elif mode == kernels.BOLTZMANN:
@@ -344,9 +384,11 @@ class CoordinationGraphLearners(TabularLearners):
         ``state``: the env's ``state()``, needed only with ``key="state"`` (with
         ``"observations"`` coordination and context get the observations)."""
         self._check_agents(observations)
-        situation = self._situation_of(self._subject(observations, state))
+        mode = _EXPLORATION[self.exploration] if _checked_flag("explore", explore) else kernels.GREEDY
+        with self._rows_removed_on_error():
+            situation = self._situation_of(self._subject(observations, state))
+            self._check_selectable(situation, mode)
         actions = np.empty(len(self.agents), dtype=np.int64)
-        mode = _EXPLORATION[self.exploration] if explore else kernels.GREEDY
         self._select(situation, self._rng.random(len(self.agents)), mode, actions)
         return self._action_dict(actions)
 
@@ -599,10 +641,13 @@ class CoordinationGraphLearners(TabularLearners):
         observations, _ = env.reset(seed=seed, options=options)
         self._check_live_agents(env, 0)
         state_keys = self.key == "state"
-        situation = self._situation_of(self._subject(observations, env.state() if state_keys else None))
+        with self._rows_removed_on_error():  # a first step refused keeps no row
+            situation = self._situation_of(self._subject(observations, env.state() if state_keys else None))
+            self._check_selectable(situation, mode)
         actions, uniforms, reward_array = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
         steps, episode_return, terminated = 0, 0.0, False
         while True:
+            self._check_selectable(situation, mode)
             rng.random(out=uniforms)
             self._select(situation, uniforms, mode, actions)
             observations, global_reward, terminated, ended = step_env(env, self.agents, self._action_dict(actions),
@@ -660,6 +705,8 @@ class CoordinationGraphLearners(TabularLearners):
         ``context`` (and ``state_encoder``, if one was used) as it was built with; raises
         ``ValueError`` on a corrupt, foreign or mismatched file (also a context of another
         kind, or an exact context whose groups or counts are not the tables')."""
+        if not callable(coordination):
+            raise TypeError(f"coordination must be a callable returning the groups of a state, got {coordination!r}")
         meta, arrays = cls._read_archive(path)
         if meta.get("custom_keys") and state_encoder is None:
             raise ValueError(f"{path}: saved with a custom state_encoder; pass the same to load()")
@@ -668,15 +715,15 @@ class CoordinationGraphLearners(TabularLearners):
         try:
             learner._restore_common(meta)
             learner._coordination, learner._context = coordination, context
-            learner.maximiser, learner.enumeration_limit = meta["maximiser"], int(meta["enumeration_limit"])
-            learner.max_plus_iterations = int(meta["max_plus_iterations"])
+            learner.maximiser, learner.enumeration_limit = meta["maximiser"], meta["enumeration_limit"]
+            learner.max_plus_iterations = meta["max_plus_iterations"]
             # Archives from before the kind was saved tell only whether it was exact.
             kinds = [meta["context"]] if "context" in meta else (["exact"] if meta["exact_contexts"] else
                                                                 ["key", "callable"])
             saved = " or ".join(_CONTEXT_KINDS[kind] for kind in kinds)
             learner._context_kind = given
             learner.key = meta["key"]
-            learner._encode_state = state_encoder or _as_key
+            learner._encode_state = state_encoder or _restored_encoder(meta)
             learner._observation_keys = False
             learner._situations = {}
             learner._known_states = {_json_tuples(k) for k in meta["state_keys"]} if learner._exact else None

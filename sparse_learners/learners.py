@@ -29,7 +29,7 @@ from numba.core.errors import NumbaError
 from pettingzoo import AECEnv, ParallelEnv
 
 from sparse_learners import engine, kernels
-from sparse_learners.spaces import (action_counts, concatenated, has_state, key_encoder, parallel_env_checked,
+from sparse_learners.spaces import (action_counts, encoder_of, has_state, key_spec, parallel_env_checked,
                                     warn_generic_loop, wrapped_refusal)
 
 FORMAT_VERSION = 1
@@ -37,6 +37,47 @@ KEYS = ("state", "observations", "own_observation")
 SHARED_KEYS = KEYS[:2]  # the keys one table key serves all agents with (the ones a CoordinatedStates holds)
 _EXPLORATION = {"boltzmann": kernels.BOLTZMANN, "epsilon_greedy": kernels.EPSILON_GREEDY}
 GREEDY_TIES = ("random", "first")
+
+
+class Setting:
+    """A hyperparameter attribute checked on every assignment (a schedule may set
+    ``learner.epsilon`` between ``learn`` calls): ``check(name, value)`` returns the value to
+    hold or raises, and a refused value leaves the one held before."""
+
+    def __init__(self, check):
+        self.check = check
+
+    def __set_name__(self, owner, name):
+        self.name, self.slot = name, "_" + name
+
+    def __get__(self, learner, owner=None):
+        return self if learner is None else getattr(learner, self.slot)
+
+    def __set__(self, learner, value):
+        setattr(learner, self.slot, self.check(self.name, value))
+
+
+def number_in(low, high, *, low_open=False, high_open=False):
+    """The check of a :class:`Setting` that is a real number in an interval (held as a float)."""
+    def check(name, value):
+        _check_number(name, value, low, high, low_open=low_open, high_open=high_open)
+        return float(value)
+    return check
+
+
+def positive_integer(name, value):
+    """The check of a :class:`Setting` that is a positive integer (held as an int)."""
+    _check_count(name, value)
+    return int(value)
+
+
+def one_of(choices):
+    """The check of a :class:`Setting` that is one of the strings ``choices``."""
+    def check(name, value):
+        if not isinstance(value, str) or value not in choices:
+            raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+        return value
+    return check
 
 
 class TabularLearners:
@@ -66,6 +107,13 @@ class TabularLearners:
     """
 
     _joint_values = True  # holds joint values somewhere, so one key serves all agents
+    alpha = Setting(number_in(0.0, 1.0, low_open=True))
+    gamma = Setting(number_in(0.0, 1.0, high_open=True))
+    epsilon = Setting(number_in(0.0, 1.0))
+    initial_q = Setting(number_in(-math.inf, math.inf, low_open=True, high_open=True))  # of rows added from now on
+    exploration = Setting(one_of(sorted(_EXPLORATION)))
+    shares = Setting(one_of(sorted(kernels.SHARE_SCHEMES)))
+    greedy_ties = Setting(one_of(GREEDY_TIES))
 
     def __init__(self, env, *, coordinated, key=None, alpha=0.3, gamma=0.9, temperature=0.4, initial_q=0.0,
                  exploration="boltzmann", epsilon=0.1, shares="equal", greedy_ties="random", seed=None,
@@ -79,14 +127,15 @@ class TabularLearners:
         self._n_joint_actions = int(np.prod(self.n_actions))
         self.key = key
         self._observation_keys = key == "own_observation"
-        if self._observation_keys:
-            self._encode_observation = observation_encoders or [
-                key_encoder(env.observation_space(agent), f"observation of {agent}") for agent in self.agents
-            ]
-        else:
-            self._encode_state = state_encoder or shared_key_encoder(env, key, self.agents)
         # Keys made by user encoders: load() needs the same encoders again.
         self._custom_keys = (observation_encoders if self._observation_keys else state_encoder) is not None
+        if self._observation_keys:
+            self._key_specs = None if self._custom_keys else [
+                key_spec(env.observation_space(agent), f"observation of {agent}") for agent in self.agents]
+            self._encode_observation = observation_encoders or [encoder_of(spec) for spec in self._key_specs]
+        else:
+            self._key_specs = None if self._custom_keys else shared_key_spec(env, key, self.agents)
+            self._encode_state = state_encoder or encoder_of(self._key_specs)
 
         # key -> (coordinated, row); for observation keys one dict per agent, key -> row.
         self._rows = {}
@@ -106,9 +155,11 @@ class TabularLearners:
         parallel_env_checked(env)
         self._set_hyperparameters(alpha, gamma, temperature, initial_q, exploration, epsilon, shares, greedy_ties)
         self.agents = list(env.possible_agents)
+        if not self.agents:
+            raise ValueError("the env has no possible_agents: tabular learners need at least one agent")
         counts, self._action_starts = action_counts(env, self.agents)
         self.n_actions = np.array(counts, dtype=np.int64)
-        seeds = np.random.SeedSequence(seed)
+        seeds = np.random.SeedSequence(_checked_seed(seed))
         self._rng = np.random.default_rng(seeds.spawn(1)[0])
         self._env_seed = int(seeds.spawn(1)[0].generate_state(1, np.uint32)[0])
         self._engine_env_rng = None  # the engine's game stream, created on its first learn
@@ -116,19 +167,9 @@ class TabularLearners:
 
     def _set_hyperparameters(self, alpha, gamma, temperature, initial_q, exploration, epsilon, shares, greedy_ties):
         """Check and hold the hyperparameters (the constructor's and a loaded archive's)."""
-        _check_number("alpha", alpha, 0.0, 1.0, low_open=True)
-        _check_number("gamma", gamma, 0.0, 1.0, high_open=True)
+        self.alpha, self.gamma, self.epsilon, self.initial_q = alpha, gamma, epsilon, initial_q
         _check_number("temperature", temperature, 0.0, math.inf, low_open=True, high_open=True)
-        _check_number("epsilon", epsilon, 0.0, 1.0)
-        _check_number("initial_q", initial_q, -math.inf, math.inf, low_open=True, high_open=True)
-        if not isinstance(exploration, str) or exploration not in _EXPLORATION:
-            raise ValueError(f"exploration must be one of {sorted(_EXPLORATION)}, got {exploration!r}")
-        if not isinstance(shares, str) or shares not in kernels.SHARE_SCHEMES:
-            raise ValueError(f"shares must be one of {sorted(kernels.SHARE_SCHEMES)}, got {shares!r}")
-        if not isinstance(greedy_ties, str) or greedy_ties not in GREEDY_TIES:
-            raise ValueError(f"greedy_ties must be one of {list(GREEDY_TIES)}, got {greedy_ties!r}")
-        self.alpha, self.gamma, self._temperature = float(alpha), float(gamma), float(temperature)
-        self.initial_q, self.epsilon = float(initial_q), float(epsilon)
+        self._temperature = float(temperature)
         self.exploration, self.shares, self.greedy_ties = exploration, shares, greedy_ties
 
     @property
@@ -292,11 +333,11 @@ class TabularLearners:
         unless ``explore``. Draws from the learner's own stream. ``state``: the env's
         ``state()``, needed only with ``key="state"``."""
         self._check_agents(observations)
+        mode = _EXPLORATION[self.exploration] if _checked_flag("explore", explore) else kernels.GREEDY
         ind_rows = np.empty(len(self.agents), dtype=np.int64)
         with self._rows_removed_on_error():
             coordinated, row = self._situation(observations, state, ind_rows)
         actions = np.empty(len(self.agents), dtype=np.int64)
-        mode = _EXPLORATION[self.exploration] if explore else kernels.GREEDY
         kernels.select(self._joint_q, self._ind_flat, self._joint_w, self._ind_w, self.n_actions, coordinated, row, ind_rows,
                        self._rng.random(len(self.agents)), mode, self.temperature, self.epsilon, actions,
                        self._scratch, self._first_ties)
@@ -412,7 +453,7 @@ class TabularLearners:
         if max_steps is not None:
             _check_count("max_steps", max_steps)
         self._check_env(env)
-        env_seed, tie_seed = np.random.SeedSequence(seed).spawn(2)
+        env_seed, tie_seed = np.random.SeedSequence(_checked_seed(seed)).spawn(2)
         env_seed = int(env_seed.generate_state(1, np.uint32)[0])
         tie_rng = np.random.default_rng(tie_seed)
         stats = _empty_stats(n_episodes)
@@ -649,6 +690,7 @@ class TabularLearners:
             "rng_state": self._rng.bit_generator.state,
             "env_seed": self._env_seed,
             "custom_keys": self._custom_keys,
+            "key_specs": self._key_specs,
             "engine_env_rng_state": None if self._engine_env_rng is None else self._engine_env_rng.bit_generator.state,
         }
 
@@ -678,6 +720,8 @@ class TabularLearners:
         foreign or mismatched file. ``coordinated`` is needed only to keep growing
         tables (states unseen at save time); without it such a state raises. A learner
         built with a ``state_encoder`` (or ``observation_encoders``) needs the same again."""
+        if coordinated is not None and not callable(coordinated):
+            raise TypeError(f"coordinated must be a callable predicate on the table key, got {coordinated!r}")
         if coordinated is not None and issubclass(cls, (IndependentLearners, MDPLearners)):
             raise TypeError(f"{cls.__name__} coordinate {'nowhere' if issubclass(cls, IndependentLearners) else 'everywhere'}"
                             " by definition; load() takes no coordinated= for them")
@@ -730,8 +774,11 @@ class TabularLearners:
                     or sorted(zip(self._index_coordinated.tolist(), self._index_row.tolist()))
                     != sorted(self._rows.values())):
                 raise ValueError("the exact state index does not hold each stored state's row once")
-        self._encode_state = state_encoder or _as_key
-        self._encode_observation = observation_encoders or [_as_key] * len(self.agents)
+        if self._observation_keys:
+            self._encode_observation = observation_encoders or [
+                _restored_encoder(meta, i) for i in range(len(self.agents))]
+        else:
+            self._encode_state = state_encoder or _restored_encoder(meta)
         self._scratch = np.empty(kernels.scratch_size(self._n_joint_actions, self.n_actions))
 
     def _restore_common(self, meta):
@@ -753,6 +800,7 @@ class TabularLearners:
             self._engine_env_rng = np.random.default_rng()
             self._engine_env_rng.bit_generator.state = meta["engine_env_rng_state"]
         self._custom_keys = bool(meta.get("custom_keys", False))
+        self._key_specs = meta.get("key_specs")
 
 
 class IndependentLearners(TabularLearners):
@@ -789,6 +837,8 @@ class MDPLearners(TabularLearners):
         """
         learner = cls(env, **kwargs)
         joint_actions = np.asarray(joint_actions)
+        if joint_actions.dtype.kind not in "iu":
+            raise TypeError(f"joint_actions must be an integer array, got dtype {joint_actions.dtype}")
         if not learner._exact or joint_actions.shape != (len(learner._index_row), len(learner.agents)):
             raise ValueError("joint_actions must have shape (n_states, n_agents) of an env with the exact state protocol")
         if (joint_actions < 0).any() or (joint_actions >= learner.n_actions).any():
@@ -813,12 +863,18 @@ def step_env(env, agents, actions, reward_array):
     """One ``env.step(actions)`` of a generic loop: the local rewards go to ``reward_array``
     (float64, in the order of ``agents``). Returns ``(observations, global_reward,
     terminated, ended)``: the global reward is ``infos[agent]["global_reward"]`` when the env
-    gives it, else the sum of the local rewards; ``ended`` is termination or truncation."""
+    gives it, else the sum of the local rewards; ``ended`` is termination or truncation.
+    Raises ``ValueError`` if the env's step returns a reward that is no finite number, or
+    leaves out an agent (of ``rewards``, ``terminations``, ``truncations``, or of the
+    ``observations`` of a step that does not end the episode; a missing info is empty)."""
     observations, rewards, terminations, truncations, infos = env.step(actions)
+    for what, returned in (("rewards", rewards), ("terminations", terminations), ("truncations", truncations)):
+        _check_returned(what, returned, agents)
     for i, agent in enumerate(agents):
-        reward_array[i] = rewards[agent]
-    info = infos[agents[0]]
-    global_reward = info["global_reward"] if "global_reward" in info else float(kernels.reward_sum(reward_array))
+        reward_array[i] = _finite_number(f"the env's reward of {agent}", rewards[agent])
+    info = infos.get(agents[0], {}) if hasattr(infos, "get") else {}
+    global_reward = (_finite_number(f"the env's infos[{agents[0]!r}]['global_reward']", info["global_reward"])
+                     if "global_reward" in info else float(kernels.reward_sum(reward_array)))
     terminated = any(terminations.values())
     ended = terminated or any(truncations.values())
     if ended:
@@ -826,7 +882,16 @@ def step_env(env, agents, actions, reward_array):
         if len(ending) != len(agents):  # the joint update has no value for the agents that go on
             raise RuntimeError(f"tabular learners need the episode to end for every agent of {agents} together; "
                                f"this step ended it for {ending} only")
+    else:
+        _check_returned("observations", observations, agents)
     return observations, global_reward, terminated, ended
+
+
+def _check_returned(what, returned, agents):
+    """A ValueError unless ``returned``, a dict of an env's step, has every one of ``agents``."""
+    missing = [agent for agent in agents if agent not in returned] if hasattr(returned, "keys") else agents
+    if missing:
+        raise ValueError(f"the env's step returned {what} without the agents {missing}")
 
 
 _NO_STATISTICS = (np.zeros((0, 0)),) * 3  # the engine's statistics arguments of a learner that keeps none
@@ -888,12 +953,27 @@ def _check_encoders(key, n_agents, state_encoder, observation_encoders):
             raise TypeError(f"state_encoder must be a callable, got {state_encoder!r}")
 
 
-def shared_key_encoder(env, key, agents):
-    """The encoder of a key all agents share: ``env.state()`` (``key="state"``) or the tuple
-    of the ``agents``' observations (``key="observations"``)."""
+def shared_key_spec(env, key, agents):
+    """The :func:`~sparse_learners.spaces.key_spec` of a key all agents share: ``env.state()``
+    (``key="state"``) or the tuple of the ``agents``' observations (``key="observations"``)."""
     if key == "state":
-        return key_encoder(_state_space(env), "state")
-    return concatenated([key_encoder(env.observation_space(agent), f"observation of {agent}") for agent in agents])
+        return key_spec(_state_space(env), "state")
+    return ["tuple", [key_spec(env.observation_space(agent), f"observation of {agent}") for agent in agents]]
+
+
+def shared_key_encoder(env, key, agents):
+    """The encoder of :func:`shared_key_spec`."""
+    return encoder_of(shared_key_spec(env, key, agents))
+
+
+def _restored_encoder(meta, agent=None):
+    """The key encoder a loaded learner was built with (of agent ``agent``'s own observation,
+    or of the shared key): rebuilt from the archive's key specs; archives from before they
+    were saved key on :func:`_as_key`."""
+    specs = meta.get("key_specs")
+    if specs is None:
+        return _as_key
+    return encoder_of(specs if agent is None else specs[agent])
 
 
 def encoded(encode, value, what):
@@ -946,6 +1026,13 @@ def _check_number(name, value, low, high, *, low_open=False, high_open=False):
     if below or above:
         interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
         raise ValueError(f"{name} must be in {interval}, got {value!r}")
+
+
+def _checked_seed(seed):
+    """``seed`` unless it is a bool (numpy takes True for the seed 1, silently)."""
+    if isinstance(seed, (bool, np.bool_)):
+        raise TypeError(f"seed must be None or an integer, got {seed!r}")
+    return seed
 
 
 def _checked_flag(name, value):

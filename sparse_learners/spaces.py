@@ -1,6 +1,8 @@
 """Turning observations and states into table keys, and reading action spaces."""
 
+import functools
 import warnings
+from numbers import Integral
 
 import numpy as np
 from gymnasium import spaces
@@ -11,15 +13,24 @@ def key_encoder(space, what):
 
     Supports ``Discrete``, ``MultiDiscrete``, ``MultiBinary``, ``Box`` of an integer dtype
     and ``Tuple`` of them; anything else (a ``Box`` of floats, ``Dict``, ...) raises a
-    ``TypeError`` naming ``what``, the space and the fixes.
+    ``TypeError`` naming ``what``, the space and the fixes. A ``Discrete`` value must be an
+    integer (a Python or numpy integer, not a bool) of the space, else ``TypeError`` or
+    ``ValueError``; an array is keyed on its integers flattened in order.
     """
+    return encoder_of(key_spec(space, what))
+
+
+def key_spec(space, what):
+    """How :func:`key_encoder` keys ``space``, as JSON a learner archive can hold (so that
+    ``load`` rebuilds the same encoder without the env): ``["discrete", start, n]``,
+    ``["array"]`` or ``["tuple", [spec, ...]]``. Raises as :func:`key_encoder`."""
     if isinstance(space, spaces.Discrete):
-        return _discrete_key
+        return ["discrete", int(space.start), int(space.n)]
     if isinstance(space, (spaces.MultiDiscrete, spaces.MultiBinary)) or (
             isinstance(space, spaces.Box) and space.dtype.kind in "iu"):
-        return lambda x: tuple(x.ravel().tolist()) if hasattr(x, "ravel") else tuple(int(v) for v in x)
+        return ["array"]
     if isinstance(space, spaces.Tuple):
-        return concatenated([key_encoder(sub, what) for sub in space.spaces])
+        return ["tuple", [key_spec(sub, what) for sub in space.spaces]]
     kind = "a Box of floats, not discrete" if isinstance(space, spaces.Box) else "not supported"
     raise TypeError(
         f"{what} space {space!r} is {kind}: tabular learners key their tables on Discrete, MultiDiscrete, "
@@ -28,15 +39,41 @@ def key_encoder(space, what):
     )
 
 
+def encoder_of(spec):
+    """The encoder of a :func:`key_spec`; ``ValueError`` on anything else (a corrupt archive's)."""
+    if spec[:1] == ["discrete"] and len(spec) == 3 and all(isinstance(v, int) for v in spec[1:]):
+        return functools.partial(_discrete_key, spec[1], spec[1] + spec[2])
+    if spec == ["array"]:
+        return _array_key
+    if spec[:1] == ["tuple"] and len(spec) == 2 and isinstance(spec[1], list):
+        return concatenated([encoder_of(sub) for sub in spec[1]])
+    raise ValueError(f"not a key spec: {spec!r}")
+
+
 def concatenated(parts):
     """The encoder of a sequence whose ``i``-th element ``parts[i]`` encodes: their keys, joined."""
-    return lambda x: tuple(v for part, sub in zip(parts, x) for v in part(sub))
+    return functools.partial(_concatenated_key, tuple(parts))
 
 
-def _discrete_key(x):
+def _concatenated_key(parts, x):
+    return tuple(v for part, sub in zip(parts, x) for v in part(sub))
+
+
+def _discrete_key(low, high, x):
+    """``(x,)`` for an integer ``low <= x < high`` (a 0-d integer array is one)."""
     if np.ndim(x) != 0:  # older numpy takes int() of a one-element array (deprecated since 1.25)
         raise TypeError(f"a Discrete value is a scalar, got an array of shape {np.shape(x)}")
+    if isinstance(x, np.ndarray):
+        x = x[()]
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, Integral):
+        raise TypeError(f"a Discrete value is an integer, got {x!r}")
+    if not low <= x < high:
+        raise ValueError(f"{x!r} is not in the Discrete space's {low} .. {high - 1}")
     return (int(x),)
+
+
+def _array_key(x):
+    return tuple(x.ravel().tolist()) if hasattr(x, "ravel") else tuple(int(v) for v in x)
 
 
 def has_state(env):

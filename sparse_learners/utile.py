@@ -199,16 +199,29 @@ class UtileCoordinationLearners(TabularLearners):
                  test_every=100, **kwargs):
         if "coordinated" in kwargs:
             raise TypeError("UtileCoordinationLearners learn their coordinated states; they take no coordinated=")
-        _check_utile(criterion, significance, min_samples, min_gain, window, test_every)
-        self.criterion = criterion
-        self.significance, self.min_samples, self.min_gain = float(significance), int(min_samples), float(min_gain)
-        self.window, self.test_every = (None if window is None else int(window)), int(test_every)
+        self._hold_utile(criterion, significance, min_samples, min_gain, window, test_every)
         self._ind_keys = []  # row of the individual table -> state key, for the rows in use
         super().__init__(env, coordinated=_uncoordinated, **kwargs)
         self._state_space = _state_space(env) if self.key == "state" else None  # for decoding the learned states
         self._key_index = {key: i for i, key in enumerate(self._rows)} if self._exact else None
         shape = (len(self._ind_q), self._n_joint_actions)
         self._count, self._mean, self._spread = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+
+    # The test's settings are read-only (they constrain each other, and the statistics were
+    # gathered under them); build a new learner, or load one, to change them.
+    criterion = property(lambda self: self._criterion, doc='The test: "gain" or "dependence".')
+    significance = property(lambda self: self._significance, doc="The test's level, before Bonferroni.")
+    min_samples = property(lambda self: self._min_samples, doc="Samples a joint action (or state) needs.")
+    min_gain = property(lambda self: self._min_gain, doc="Least gain or residual worth coordinating for.")
+    window = property(lambda self: self._window, doc="None, or the count at which statistics start forgetting.")
+    test_every = property(lambda self: self._test_every, doc="Training episodes between tests.")
+
+    def _hold_utile(self, criterion, significance, min_samples, min_gain, window, test_every):
+        """Check and hold the test's settings (the constructor's and a loaded archive's)."""
+        _check_utile(criterion, significance, min_samples, min_gain, window, test_every)
+        self._criterion, self._significance, self._min_samples = criterion, float(significance), int(min_samples)
+        self._min_gain, self._window = float(min_gain), None if window is None else int(window)
+        self._test_every = int(test_every)
 
     # -- representation --
     @property
@@ -396,10 +409,8 @@ class UtileCoordinationLearners(TabularLearners):
     def _restore(self, meta, arrays, coordinated, state_encoder=None, observation_encoders=None):
         super()._restore(meta, arrays, coordinated, state_encoder, observation_encoders)
         h = meta["utile"]
-        _check_utile(h["criterion"], h["significance"], h["min_samples"], h["min_gain"], h["window"], h["test_every"])
-        self.criterion = h["criterion"]
-        self.significance, self.min_samples, self.min_gain = h["significance"], h["min_samples"], h["min_gain"]
-        self.window, self.test_every = h["window"], h["test_every"]
+        self._hold_utile(h["criterion"], h["significance"], h["min_samples"], h["min_gain"], h["window"],
+                         h["test_every"])
         self._ind_keys = [None] * self._n_ind_rows
         for key, (c, row) in self._rows.items():
             if not c:
@@ -538,7 +549,7 @@ def _uncoordinated(state):
 
 
 def _check_utile(criterion, significance, min_samples, min_gain, window, test_every):
-    if criterion not in CRITERIA:
+    if not isinstance(criterion, str) or criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {sorted(CRITERIA)}, got {criterion!r}")
     _check_number("significance", significance, 0.0, 1.0, low_open=True, high_open=True)
     if isinstance(min_samples, bool) or not isinstance(min_samples, Integral) or min_samples < 2:

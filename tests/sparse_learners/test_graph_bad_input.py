@@ -419,3 +419,81 @@ def test_tuple_agent_names_survive_save_and_load(tmp_path):
     assert list(restored) == list(saved) == [((0, "red"), (2, "green")), ((1, "blue"),)]
     assert all(np.array_equal(restored[group], saved[group]) for group in saved)
     assert saved[((0, "red"), (2, "green"))][1, 3] != 0.0  # the update is in the tables compared
+
+
+# -- exploration the maximiser cannot follow, settings, exact contexts' counts --
+
+def chain_env():
+    """Three agents of three actions each, states [0] .. [3]; every step ends the episode."""
+    return TableEnv(4, [3, 3, 3], lambda s, a: (s, (0.0, 0.0, 0.0), True))
+
+
+def chain(state):
+    return [(0, 1), (1, 2)]
+
+
+@pytest.mark.parametrize("call", ["act", "learn"])
+def test_refused_exact_boltzmann_exploration_changes_nothing(call):
+    """The chain's one component has 27 joint actions, more than the limit: exact Boltzmann
+    exploration is refused before a random number is drawn or a row kept."""
+    cg = CoordinationGraphLearners(chain_env(), coordination=chain, maximiser="exact", enumeration_limit=20,
+                                   exploration="boltzmann", seed=0)
+    before = Snapshot(cg)
+    with pytest.raises(ValueError, match="27 joint actions, more than enumeration_limit=20"):
+        if call == "act":
+            cg.act(obs(cg, 2), S(2), explore=True)
+        else:
+            cg.learn(chain_env(), 1, backend="python")
+    before.assert_unchanged()
+    assert cg.n_values == 0 and cg._situations == {}
+    cg.enumeration_limit = 27  # now enumerable: the refused call never happened
+    assert set(cg.act(obs(cg, 2), S(2), explore=True)) == set(cg.agents)
+
+
+@pytest.mark.parametrize("name,value,message", [
+    ("maximiser", "best", r"maximiser must be one of \['auto', 'exact', 'max_plus'\], got 'best'"),
+    ("enumeration_limit", 0, "enumeration_limit must be a positive integer, got 0"),
+    ("enumeration_limit", 2.5, "enumeration_limit must be a positive integer, got 2.5"),
+    ("max_plus_iterations", True, "max_plus_iterations must be a positive integer, got True"),
+    ("alpha", float("nan"), "alpha must be a number"),
+])
+def test_assigned_settings_are_checked(name, value, message):
+    cg = CoordinationGraphLearners(chain_env(), coordination=chain)
+    before = getattr(cg, name)
+    with pytest.raises(ValueError, match=message):
+        setattr(cg, name, value)
+    assert getattr(cg, name) == before
+
+
+class CountedContexts:
+    """Exact contexts of the pair (0, 1) whose count is ``count``."""
+
+    groups = [(0, 1)]
+
+    def __init__(self, count):
+        self._count = count
+
+    def count(self, group):
+        return self._count if len(group) == 2 else 4
+
+    def index(self, state, group):
+        return 0
+
+
+@pytest.mark.parametrize("count", [-1, 0, 2.7, "3", True, np.float64(3.0)])
+def test_an_exact_context_count_that_is_no_positive_integer_is_refused(count):
+    with pytest.raises(ValueError, match=re.escape(f"the context's count((0, 1)) must be a positive integer,"
+                                                   f" got {count!r}")):
+        CoordinationGraphLearners(three_agents(), coordination=lambda s: [(0, 1)], context=CountedContexts(count))
+
+
+def test_an_exact_context_count_of_numpy_integers_is_taken():
+    cg = CoordinationGraphLearners(three_agents(), coordination=lambda s: [(0, 1)],
+                                   context=CountedContexts(np.int64(3)))
+    assert cg.n_values == 4 * (2 + 3 + 2) + 3 * 6
+
+
+def test_a_group_naming_an_agent_twice_says_so():
+    cg = CoordinationGraphLearners(three_agents(), coordination=lambda s: [(0, 0)])
+    with pytest.raises(ValueError, match=re.escape("group (0, 0) names an agent twice")):
+        cg.values(obs(cg, 0), S(0))

@@ -231,7 +231,7 @@ def test_exact_context_mistakes_are_named():
 
 @pytest.mark.parametrize("coordination,message", [
     (lambda s: [("agent_0",)], "at least 2 distinct agents"),
-    (lambda s: [("agent_0", "agent_0")], "at least 2 distinct agents"),
+    (lambda s: [("agent_0", "agent_0")], "names an agent twice"),
     (lambda s: [("agent_0", "nobody")], "unknown agent 'nobody'"),
     (lambda s: [(0, 1), (1, 0)], "returned a group twice"),
 ])

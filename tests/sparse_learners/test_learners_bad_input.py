@@ -96,6 +96,34 @@ def test_unknown_exploration_and_shares():
         SparseTabularLearners(tiny_env(), coordinated=True)
 
 
+@pytest.mark.parametrize("name,value,message", [
+    ("alpha", math.nan, "alpha must be"), ("alpha", "0.1", "alpha must be"), ("gamma", 1.0, "gamma must be"),
+    ("epsilon", 1.5, "epsilon must be"), ("initial_q", math.inf, "initial_q must be"),
+    ("exploration", "softmax", "exploration must be one of"), ("shares", "x", "shares must be one of"),
+    ("greedy_ties", "last", r"greedy_ties must be one of \['random', 'first'\], got 'last'"),
+])
+def test_assigned_hyperparameters_are_checked(trained_learner, name, value, message):
+    """A schedule may set ``learner.epsilon`` between learn calls: a bad value is refused
+    on assignment, the one held before stays, and the learner still saves and loads."""
+    before = getattr(trained_learner, name)
+    snapshot = Snapshot(trained_learner)
+    with pytest.raises(ValueError, match=message):
+        setattr(trained_learner, name, value)
+    assert getattr(trained_learner, name) == before
+    snapshot.assert_unchanged()
+
+
+def test_assigned_hyperparameters_take_effect(tmp_path):
+    learner = MDPLearners(tiny_env(), seed=0)
+    learner.alpha, learner.epsilon, learner.exploration = np.float64(0.5), 1, "epsilon_greedy"
+    assert (learner.alpha, learner.epsilon) == (0.5, 1.0) and type(learner.epsilon) is float
+    learner.save(tmp_path / "learner.npz")
+    loaded = MDPLearners.load(tmp_path / "learner.npz")
+    assert (loaded.alpha, loaded.epsilon, loaded.exploration) == (0.5, 1.0, "epsilon_greedy")
+    with pytest.raises(AttributeError):
+        learner.temperature = 1.0  # the tables hold exp(Q / T): fixed at construction
+
+
 @pytest.mark.parametrize("space", [spaces.Box(0.0, 1.0, shape=(1,)), spaces.MultiDiscrete([2, 2]),
                                    spaces.MultiBinary(2)])
 def test_non_discrete_action_space(space):
@@ -447,3 +475,141 @@ def test_update_takes_numpy_scalars_and_0_d_arrays_as_a_wrapper_returns_them():
                                 ({"agent_0": np.float64(1.5), "agent_1": np.array(-2)}, np.bool_(True))):
         got = updated(rewards, terminated)
         assert np.array_equal(got[0], plain[0]) and np.array_equal(got[1], plain[1])
+
+
+# -- what an env's step returns, as the generic loops read it --
+
+class TamperedEnv(TableEnv):
+    """Two agents, two actions each, three steps an episode from state 0 (the state counts
+    the steps); ``tamper(returned)`` may change the five dicts of every step."""
+
+    def __init__(self, tamper):
+        super().__init__(4, [2, 2], lambda s, a: (s + 1, (1.0, 2.0), s + 1 == 3))
+        self._tamper = tamper
+
+    def step(self, actions):
+        returned = list(super().step(actions))
+        self._tamper(returned)
+        return tuple(returned)
+
+
+def reward_of_agent_0(value):
+    def tamper(returned):
+        returned[1]["agent_0"] = value
+    return tamper
+
+
+def global_reward(value):
+    def tamper(returned):
+        returned[4] = {a: {"global_reward": value} for a in returned[4]}
+    return tamper
+
+
+def without(position, agent="agent_1"):
+    def tamper(returned):
+        returned[position] = {a: v for a, v in returned[position].items() if a != agent}
+    return tamper
+
+
+TAMPERED_STEPS = {
+    "NaN reward": (reward_of_agent_0(math.nan), "the env's reward of agent_0 must be a finite real number, got nan"),
+    "infinite reward": (reward_of_agent_0(math.inf), "the env's reward of agent_0 must be a finite real number"),
+    "None reward": (reward_of_agent_0(None), "the env's reward of agent_0 must be a finite real number, got None"),
+    "NaN global reward": (global_reward(math.nan),
+                          r"the env's infos\['agent_0'\]\['global_reward'\] must be a finite real number, got nan"),
+    "array global reward": (global_reward(np.array([1.0, 2.0])), r"\['global_reward'\] must be a finite real number"),
+    "string global reward": (global_reward("3"), r"\['global_reward'\] must be a finite real number, got '3'"),
+    "rewards without an agent": (without(1), r"the env's step returned rewards without the agents \['agent_1'\]"),
+    "terminations without an agent": (without(2), r"returned terminations without the agents \['agent_1'\]"),
+    "observations without an agent": (without(0), r"returned observations without the agents \['agent_1'\]"),
+}
+
+
+def graph_learner(env, **kwargs):
+    from sparse_learners import CoordinationGraphLearners
+
+    return CoordinationGraphLearners(env, coordination=lambda s: [(0, 1)] if s[0] == 1 else [], **kwargs)
+
+
+@pytest.mark.parametrize("make", [IndependentLearners, MDPLearners, graph_learner], ids=["IL", "MDP", "CG"])
+@pytest.mark.parametrize("case", list(TAMPERED_STEPS))
+def test_a_bad_step_of_the_env_is_named_before_any_value_changes(make, case):
+    """The loop refuses what update() refuses, at the step that returns it: the values of
+    the steps before it stay, none is poisoned (no NaN anywhere)."""
+    tamper, message = TAMPERED_STEPS[case]
+    learner = make(TamperedEnv(tamper), key="observations" if "observations" in case else None, seed=0)
+    with pytest.raises(ValueError, match=message):
+        learner.learn(TamperedEnv(tamper), 1, backend="python")
+    tables = learner._tables if hasattr(learner, "_tables") else [learner._joint_q, learner._ind_q]
+    assert all(np.isfinite(table).all() for table in tables)
+    assert learner.episodes_trained == 0
+
+
+def test_infos_without_an_agent_are_empty_infos():
+    """A missing info carries no global reward: the loop sums the local rewards."""
+    env = TamperedEnv(lambda returned: returned.__setitem__(4, {}))
+    learner = MDPLearners(env, alpha=1.0, gamma=0.5, seed=0)
+    stats = learner.learn(env, 1, backend="python")
+    assert stats["returns"].tolist() == [9.0] and stats["terminated"].tolist() == [True]
+
+
+class NoAgentsEnv(TableEnv):
+    def __init__(self):
+        super().__init__(2, [], lambda s, a: (s, (), True))
+
+
+@pytest.mark.parametrize("make", [IndependentLearners, MDPLearners, graph_learner], ids=["IL", "MDP", "CG"])
+def test_an_env_without_agents_is_refused(make):
+    with pytest.raises(ValueError, match="the env has no possible_agents: tabular learners need at least one agent"):
+        make(NoAgentsEnv())
+
+
+@pytest.mark.parametrize("seed", [True, np.bool_(False)])
+def test_a_bool_seed_is_refused(seed):
+    with pytest.raises(TypeError, match="seed must be None or an integer, got"):
+        MDPLearners(tiny_env(), seed=seed)
+    learner = MDPLearners(tiny_env(), seed=0)
+    with pytest.raises(TypeError, match="seed must be None or an integer, got"):
+        learner.evaluate(tiny_env(), 1, seed=seed)
+
+
+@pytest.mark.parametrize("make", [MDPLearners, graph_learner], ids=["MDP", "CG"])
+def test_explore_must_be_a_bool(make):
+    learner = make(TamperedEnv(lambda returned: None), seed=0)
+    before = learner._rng.bit_generator.state
+    with pytest.raises(TypeError, match="explore must be True or False, got 'no'"):
+        learner.act(obs(learner, 0), S(0), explore="no")
+    assert learner._rng.bit_generator.state == before and learner.n_values == 0
+
+
+# -- a fixed policy's table, and the predicates load takes --
+
+def test_a_fixed_policy_is_its_table():
+    env = tiny_env(exact=True)
+    table = np.array([[0, 2], [1, 0], [1, 1], [0, 0]])
+    learner = MDPLearners.from_joint_actions(env, table)
+    for k in range(4):
+        assert learner.act(obs(learner, k), S(k)) == {"agent_0": table[k, 0], "agent_1": table[k, 1]}
+
+
+@pytest.mark.parametrize("table,error,message", [
+    (np.zeros((4, 2), dtype=bool), TypeError, "joint_actions must be an integer array, got dtype bool"),
+    (np.zeros((4, 2)), TypeError, "joint_actions must be an integer array, got dtype float64"),
+    (np.full((4, 2), "0"), TypeError, "joint_actions must be an integer array, got dtype <U1"),
+    (np.zeros((3, 2), dtype=int), ValueError, r"joint_actions must have shape \(n_states, n_agents\)"),
+    (np.array([[0, 3]] * 4), ValueError, "joint_actions holds an action outside an agent's action space"),
+])
+def test_a_bad_fixed_policy_table_is_refused(table, error, message):
+    with pytest.raises(error, match=message):
+        MDPLearners.from_joint_actions(tiny_env(exact=True), table)
+
+
+def test_load_refuses_a_predicate_that_is_not_callable(tmp_path):
+    from sparse_learners import CoordinationGraphLearners
+
+    SparseTabularLearners(tiny_env(), coordinated=coordinated_from_2).save(tmp_path / "s.npz")
+    with pytest.raises(TypeError, match="coordinated must be a callable predicate on the table key, got 5"):
+        SparseTabularLearners.load(tmp_path / "s.npz", coordinated=5)
+    CoordinationGraphLearners(tiny_env(), coordination=lambda s: []).save(tmp_path / "cg.npz")
+    with pytest.raises(TypeError, match="coordination must be a callable returning the groups of a state, got None"):
+        CoordinationGraphLearners.load(tmp_path / "cg.npz", coordination=None)

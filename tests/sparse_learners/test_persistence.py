@@ -203,6 +203,33 @@ def test_custom_state_encoder_must_be_given_again(tmp_path):
     assert loaded.n_values == 4
 
 
+@pytest.mark.parametrize("cls", ["IL", "CG"])
+def test_a_loaded_learner_keys_as_it_was_built(cls, tmp_path):
+    """The archive holds how each key space is encoded: a loaded learner refuses what the
+    one it was saved from refused (an array for a Discrete state, a state outside the
+    space), and an archive from before (no key specs) keys as then, integers flattened."""
+    from sparse_learners import CoordinationGraphLearners
+
+    env = SpacesEnv(spaces.Discrete(3), [spaces.Discrete(2), spaces.Discrete(2)])
+    if cls == "IL":
+        learner, load = IndependentLearners(env), IndependentLearners.load
+    else:
+        learner = CoordinationGraphLearners(env, coordination=lambda s: [(0, 1)])
+        load = lambda path: CoordinationGraphLearners.load(path, coordination=lambda s: [(0, 1)])  # noqa: E731
+    o = {"agent_0": None, "agent_1": None}
+    learner.values(o, 2)
+    learner.save(tmp_path / "k.npz")
+    loaded = load(tmp_path / "k.npz")
+    for state, error in ((np.array([1]), TypeError), (3, ValueError), (1.0, TypeError)):
+        for which in (learner, loaded):
+            with pytest.raises(error, match="cannot key the tables on state"):
+                which.values(o, state)
+    assert loaded.n_values == learner.n_values
+    rewrite(tmp_path / "k.npz", tmp_path / "old.npz", lambda meta: meta.pop("key_specs"))
+    old_values = list(load(tmp_path / "old.npz").values(o, np.array([2])).values())
+    assert old_values[0].shape == (2,) * (2 if cls == "CG" else 1)
+
+
 # -- rejected files --
 
 @pytest.fixture

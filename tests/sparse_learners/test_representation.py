@@ -166,6 +166,23 @@ def test_key_encoder_discrete_multidiscrete_tuple():
     assert tup((2, np.array([1, 0]), (3,))) == (2, 1, 0, 3)
 
 
+@pytest.mark.parametrize("value,error,message", [
+    (0.7, TypeError, "a Discrete value is an integer, got 0.7"),
+    ("0", TypeError, "a Discrete value is an integer, got '0'"),
+    (True, TypeError, "a Discrete value is an integer, got True"),
+    (np.array(1.0), TypeError, "a Discrete value is an integer, got "),
+    (np.array([2]), TypeError, r"a Discrete value is a scalar, got an array of shape \(1,\)"),
+    (1, ValueError, r"1 is not in the Discrete space's 2 .. 4"),
+    (5, ValueError, r"5 is not in the Discrete space's 2 .. 4"),
+])
+def test_a_discrete_key_is_an_integer_of_the_space(value, error, message):
+    """No value aliases another's row (0.7 and "0" were row 0, True row 1) and none outside
+    the space gets a row of its own."""
+    with pytest.raises(error, match=message):
+        key_encoder(spaces.Discrete(3, start=2), "state")(value)
+    assert key_encoder(spaces.Discrete(3, start=2), "state")(np.array(4)) == (4,)
+
+
 @pytest.mark.parametrize("state_space,a,b,same", [
     (spaces.Discrete(4), 2, np.int64(2), True),
     (spaces.Discrete(4), 2, 3, False),

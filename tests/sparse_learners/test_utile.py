@@ -257,11 +257,23 @@ def test_bad_files_are_refused(tmp_path):
     ({"significance": float("nan")}, "significance"), ({"min_samples": 1}, "min_samples"),
     ({"min_samples": 2.5}, "min_samples"), ({"min_samples": True}, "min_samples"), ({"min_gain": -1.0}, "min_gain"),
     ({"min_gain": float("inf")}, "min_gain"), ({"window": 5}, "window"), ({"test_every": 0}, "test_every"),
-    ({"alpha": 0.0}, "alpha"),
+    ({"alpha": 0.0}, "alpha"), ({"criterion": ["gain"]}, r"criterion must be one of \['dependence', 'gain'\]"),
 ])
 def test_bad_hyperparameters_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
         UtileCoordinationLearners(walk_env(), **kwargs)
+
+
+@pytest.mark.parametrize("name", ["criterion", "significance", "min_samples", "min_gain", "window", "test_every"])
+def test_the_test_settings_are_read_only(name):
+    """They constrain each other and the statistics were gathered under them."""
+    learner = UtileCoordinationLearners(walk_env(), criterion="dependence", significance=0.01, min_samples=4,
+                                        min_gain=0.5, window=8, test_every=7)
+    held = {"criterion": "dependence", "significance": 0.01, "min_samples": 4, "min_gain": 0.5, "window": 8,
+            "test_every": 7}[name]
+    with pytest.raises(AttributeError):
+        setattr(learner, name, held)
+    assert getattr(learner, name) == held
 
 
 def test_bad_calls_raise():
