@@ -146,7 +146,8 @@ class GroupContexts:
         """The predators ``group``'s context is made of; a ValueError unless ``group`` is a
         single predator or one of :attr:`groups`, ascending (the learner's groups)."""
         group = tuple(group)
-        if group not in self.groups and not (len(group) == 1 and group[0] in range(self.n_predators)):
+        integers = all(isinstance(i, Integral) and not isinstance(i, (bool, np.bool_)) for i in group)
+        if not integers or (group not in self.groups and not (len(group) == 1 and group[0] in range(self.n_predators))):
             pairs = " or a pair (i, j), i < j," if self.pairs else " (these contexts have no pairs: pairs=False)"
             raise ValueError(f"group must be a predator (i,){pairs} of {self.n_predators}, got {group!r}")
         return tuple(range(self.n_predators)) if self.whole_state else group

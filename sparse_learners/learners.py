@@ -110,7 +110,6 @@ class TabularLearners:
     alpha = Setting(number_in(0.0, 1.0, low_open=True))
     gamma = Setting(number_in(0.0, 1.0, high_open=True))
     epsilon = Setting(number_in(0.0, 1.0))
-    initial_q = Setting(number_in(-math.inf, math.inf, low_open=True, high_open=True))  # of rows added from now on
     exploration = Setting(one_of(sorted(_EXPLORATION)))
     shares = Setting(one_of(sorted(kernels.SHARE_SCHEMES)))
     greedy_ties = Setting(one_of(GREEDY_TIES))
@@ -167,15 +166,22 @@ class TabularLearners:
 
     def _set_hyperparameters(self, alpha, gamma, temperature, initial_q, exploration, epsilon, shares, greedy_ties):
         """Check and hold the hyperparameters (the constructor's and a loaded archive's)."""
-        self.alpha, self.gamma, self.epsilon, self.initial_q = alpha, gamma, epsilon, initial_q
+        self.alpha, self.gamma, self.epsilon = alpha, gamma, epsilon
         _check_number("temperature", temperature, 0.0, math.inf, low_open=True, high_open=True)
         self._temperature = float(temperature)
+        self._initial_q = number_in(-math.inf, math.inf, low_open=True, high_open=True)("initial_q", initial_q)
         self.exploration, self.shares, self.greedy_ties = exploration, shares, greedy_ties
 
     @property
     def temperature(self):
         """Boltzmann temperature T (read-only: the tables keep weights ``exp(Q / T)``)."""
         return self._temperature
+
+    @property
+    def initial_q(self):
+        """The value every table entry starts at (read-only: growing tables hold spare rows
+        at it, which a new value would not reach)."""
+        return self._initial_q
 
     @property
     def _first_ties(self):

@@ -15,7 +15,8 @@ def key_encoder(space, what):
     and ``Tuple`` of them; anything else (a ``Box`` of floats, ``Dict``, ...) raises a
     ``TypeError`` naming ``what``, the space and the fixes. A ``Discrete`` value must be an
     integer (a Python or numpy integer, not a bool) of the space, else ``TypeError`` or
-    ``ValueError``; an array is keyed on its integers flattened in order.
+    ``ValueError``; an array is keyed on its integers flattened in order (an array of
+    another dtype than integer or bool, or a sequence holding a non-integer: ``TypeError``).
     """
     return encoder_of(key_spec(space, what))
 
@@ -73,7 +74,16 @@ def _discrete_key(low, high, x):
 
 
 def _array_key(x):
-    return tuple(x.ravel().tolist()) if hasattr(x, "ravel") else tuple(int(v) for v in x)
+    """The integers of an integer (or bool) array, or of a sequence of integers, flattened in
+    order; a float among them is refused rather than truncated onto another value's row."""
+    if isinstance(x, np.ndarray):
+        if x.dtype.kind not in "iub":
+            raise TypeError(f"an array key holds integers, got an array of dtype {x.dtype}")
+        return tuple(x.ravel().tolist())
+    values = tuple(x)
+    if not all(isinstance(v, Integral) for v in values):
+        raise TypeError(f"an array key holds integers, got {x!r}")
+    return tuple(int(v) for v in values)
 
 
 def has_state(env):

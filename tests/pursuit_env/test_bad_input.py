@@ -421,11 +421,15 @@ def test_manual_policy_refuses_a_capture_support_the_game_cannot_have(support):
         manual_policy([1, 0, 5, 5], capture_support=support)
 
 
-@pytest.mark.parametrize("group", [(0, 9), (0, 0), (), (1, 0), (0, 1, 2)])
+@pytest.mark.parametrize("group", [(0, 9), (0, 0), (), (1, 0), (0, 1, 2), (0.0, 1.0), (True,), (False, True),
+                                   (np.bool_(False), 1)])
 def test_group_contexts_refuse_groups_of_no_table(group):
+    """Floats and bools compare equal to the indices of a table's group (0.0 == 0, True == 1)
+    but are none: refused in both kinds of contexts, as group_context refuses them."""
     contexts = GroupContexts(3)
+    whole = GroupContexts(3, whole_state=True)
     for call in (lambda: contexts.count(group), lambda: contexts.index([1, 0, 2, 0, 3, 0], group),
-                 lambda: GroupContexts(3, whole_state=True).count(group)):
+                 lambda: whole.count(group), lambda: whole.index([1, 0, 2, 0, 3, 0], group)):
         with pytest.raises(ValueError, match=r"group must be a predator \(i,\) or a pair \(i, j\), i < j, of 3"):
             call()
 

@@ -98,7 +98,7 @@ def test_unknown_exploration_and_shares():
 
 @pytest.mark.parametrize("name,value,message", [
     ("alpha", math.nan, "alpha must be"), ("alpha", "0.1", "alpha must be"), ("gamma", 1.0, "gamma must be"),
-    ("epsilon", 1.5, "epsilon must be"), ("initial_q", math.inf, "initial_q must be"),
+    ("epsilon", 1.5, "epsilon must be"),
     ("exploration", "softmax", "exploration must be one of"), ("shares", "x", "shares must be one of"),
     ("greedy_ties", "last", r"greedy_ties must be one of \['random', 'first'\], got 'last'"),
 ])
@@ -122,6 +122,8 @@ def test_assigned_hyperparameters_take_effect(tmp_path):
     assert (loaded.alpha, loaded.epsilon, loaded.exploration) == (0.5, 1.0, "epsilon_greedy")
     with pytest.raises(AttributeError):
         learner.temperature = 1.0  # the tables hold exp(Q / T): fixed at construction
+    with pytest.raises(AttributeError):
+        learner.initial_q = 5.0  # growing tables hold spare rows at it
 
 
 @pytest.mark.parametrize("space", [spaces.Box(0.0, 1.0, shape=(1,)), spaces.MultiDiscrete([2, 2]),

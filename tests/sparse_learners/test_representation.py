@@ -183,6 +183,19 @@ def test_a_discrete_key_is_an_integer_of_the_space(value, error, message):
     assert key_encoder(spaces.Discrete(3, start=2), "state")(np.array(4)) == (4,)
 
 
+@pytest.mark.parametrize("value,message", [
+    (np.array([0.7, 1.0]), "an array key holds integers, got an array of dtype float64"),
+    ([0.7, 1], r"an array key holds integers, got \[0.7, 1\]"),
+    (np.array(["0", "1"]), "an array key holds integers, got an array of dtype <U1"),
+])
+def test_an_array_key_holds_integers(value, message):
+    """0.7 was truncated onto the row of 0."""
+    encode = key_encoder(spaces.MultiDiscrete([3, 3]), "state")
+    with pytest.raises(TypeError, match=message):
+        encode(value)
+    assert encode(np.array([1, 2], dtype=np.int8)) == encode((np.int64(1), 2)) == (1, 2)
+
+
 @pytest.mark.parametrize("state_space,a,b,same", [
     (spaces.Discrete(4), 2, np.int64(2), True),
     (spaces.Discrete(4), 2, 3, False),

@@ -350,7 +350,7 @@ def test_a_refused_update_leaves_the_learned_set_as_a_twin_learns_it():
     keys stay in step and the coordination tests coordinate the states a twin does."""
     learner, twin = UtileCoordinationLearners(walk_env(), **LEARNED), UtileCoordinationLearners(walk_env(), **LEARNED)
     agents = learner.agents
-    with pytest.raises(ValueError, match="cannot key the tables on state 'x'"):
+    with pytest.raises(TypeError, match="cannot key the tables on state 'x'"):
         learner.update(obs(learner, 5), S(5), dict.fromkeys(agents, 0), dict.fromkeys(agents, 1.0), obs(learner, 6),
                        "x", terminated=False)
     assert learner.n_values == 0 and learner._ind_keys == []
