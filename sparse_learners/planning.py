@@ -27,6 +27,8 @@ problem; every function below calls it.
 This module knows nothing about any particular game.
 """
 
+import math
+from numbers import Real
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -97,10 +99,12 @@ def validate_model(model):
         reward = np.asarray(model.global_reward)
         if reward.shape != (n_rows,):
             raise ValueError(f"model.global_reward has shape {reward.shape}, expected ({n_rows},)")
+        _check_real("global_reward", reward)
         if not np.isfinite(reward).all():
             raise ValueError("model.global_reward holds a value that is not finite")
     for name, values in (("ordinary", _entries(ordinary)), ("mixture_weights", _entries(weights)),
                          ("mixtures", _entries(mixtures)), ("terminal_probability", terminal)):
+        _check_real(name, values)
         if not np.isfinite(values).all():
             raise ValueError(f"model.{name} holds a value that is not finite")
         if (values < 0).any():
@@ -123,7 +127,16 @@ def validate_model(model):
 
 
 def _entries(matrix):
-    return matrix.data if sp.issparse(matrix) else np.asarray(matrix).ravel()
+    """The stored entries of a sparse matrix of any format (dok and lil included), or every
+    entry of an array."""
+    return matrix.tocoo().data if sp.issparse(matrix) else np.asarray(matrix).ravel()
+
+
+def _check_real(name, values):
+    """A ValueError unless ``values`` (an array) holds real numbers (not strings, objects or
+    complex numbers, whose parts the solvers would drop)."""
+    if values.dtype.kind not in "iuf":
+        raise ValueError(f"model.{name} must hold real numbers, got dtype {values.dtype}")
 
 
 def _row_sums(matrix):
@@ -182,7 +195,7 @@ def discounted_policy(model, gamma=0.9, *, tol=1e-9, max_iterations=100_000):
     """
     ordinary, weights, mixtures, terminal = _prepared(model)
     _check_iteration_args(tol, max_iterations)
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.floating)) or not 0.0 <= gamma < 1.0:
+    if not _is_real(gamma) or not 0.0 <= gamma < 1.0:
         raise ValueError(f"gamma must be a number in [0, 1), got {gamma!r}")
     if getattr(model, "global_reward", None) is None:
         raise ValueError("model has no global_reward")
@@ -216,9 +229,14 @@ def _value_iteration(backup, n_states, threshold, tol, max_iterations, *, maximi
     return PlanResult(values=values, policy=policy.astype(np.int64), iterations=iteration)
 
 
+def _is_real(value):
+    """Whether ``value`` is a real number (a Python or numpy one, not a bool)."""
+    return isinstance(value, Real) and not isinstance(value, (bool, np.bool_))
+
+
 def _check_iteration_args(tol, max_iterations):
-    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) or not tol > 0:
-        raise ValueError(f"tol must be a positive number, got {tol!r}")
+    if not _is_real(tol) or not 0 < tol < math.inf:
+        raise ValueError(f"tol must be a positive finite number, got {tol!r}")
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
         raise ValueError(f"max_iterations must be a positive integer, got {max_iterations!r}")
 
@@ -255,6 +273,7 @@ def expected_steps(model, policy, starts=None, *, solver="auto"):
     """Expected steps to termination of ``policy`` from a start drawn uniformly from ``starts``
     (state indices; a state listed twice counts twice), or from a uniformly random state
     when ``starts`` is ``None``. ``inf`` if the policy may not terminate from a start."""
+    validate_model(model)  # before reading it (the solve validates again: 12 ms on the pursuit game)
     if starts is not None:
         starts = np.asarray(starts)
         if starts.ndim != 1 or len(starts) == 0 or starts.dtype.kind not in "iu":
@@ -274,6 +293,7 @@ def _policy_matrix(policy, n_states, n_actions):
         cols = np.arange(n_states) * n_actions + policy
         return sp.csr_matrix((np.ones(n_states), (np.arange(n_states), cols)), shape=(n_states, n_states * n_actions))
     if policy.shape == (n_states, n_actions) and policy.dtype.kind == "f":
+        policy = policy.astype(np.float64)  # checked as it is used: float32 rows summing to 1 may not in float64
         if not np.isfinite(policy).all() or (policy < 0).any():
             raise ValueError("policy probabilities must be finite and non-negative")
         sums = policy.sum(axis=1)

@@ -235,6 +235,11 @@ def _replace(model, **changes):
     (lambda m: _replace(m, terminal_probability=np.where(np.arange(9) == 4, 0.25 + 1e-6, m.terminal_probability)),
      r"row 4 \(state 1, action 1\)"),
     (lambda m: _replace(m, terminal_probability=np.full(9, 1.5)), "terminal_probability holds a value above 1"),
+    (lambda m: _replace(m, terminal_probability=m.terminal_probability.astype(str)),
+     "terminal_probability must hold real numbers, got dtype <U"),
+    (lambda m: _replace(m, mixtures=m.mixtures.astype(object)), "mixtures must hold real numbers, got dtype object"),
+    (lambda m: _replace(m, global_reward=m.global_reward + 5j),
+     "global_reward must hold real numbers, got dtype complex128"),
 ])
 def test_malformed_model_is_named(change, message):
     bad = change(chain())
@@ -257,6 +262,44 @@ def test_missing_attribute_is_named():
 
     with pytest.raises(ValueError, match="no attribute 'ordinary'"):
         planning.validate_model(Partial())
+
+
+@pytest.mark.parametrize("form", ["dok", "lil", "coo", "csc"])
+def test_every_sparse_format_plans_as_csr(form):
+    """The module docstring takes any scipy.sparse matrix: dok has no .data, lil's is lists."""
+    model = chain()
+    other = model._replace(ordinary=model.ordinary.asformat(form), mixture_weights=model.mixture_weights.asformat(form))
+    planning.validate_model(other)
+    assert planning.min_steps_policy(other).values.tolist() == planning.min_steps_policy(model).values.tolist()
+    bad = other._replace(ordinary=_scaled(model.ordinary, 0, -1.0).asformat(form))
+    with pytest.raises(ValueError, match="ordinary holds a negative probability"):
+        planning.validate_model(bad)
+
+
+def test_a_float32_policy_is_checked_as_it_is_used():
+    """0.33333334 three times is 1 in float32, 1 + 3e-8 in float64, where the solve runs."""
+    model = chain()
+    with pytest.raises(ValueError, match="do not sum to 1"):
+        planning.steps_to_termination(model, np.full((3, 3), 1 / 3, dtype=np.float32))
+    exact = np.array([[0.5, 0.25, 0.25]] * 3)
+    assert np.array_equal(planning.steps_to_termination(model, exact.astype(np.float32)),
+                          planning.steps_to_termination(model, exact))
+
+
+def test_numbers_of_any_real_type():
+    model = chain(reward=np.arange(9.0))
+    discounted = planning.discounted_policy(model, np.int64(0)).values
+    assert discounted.tolist() == planning.discounted_policy(model, 0).values.tolist()
+    fewest = planning.min_steps_policy(model, tol=np.int64(1))
+    assert fewest.iterations == planning.min_steps_policy(model, tol=1).iterations
+    for tol in (np.inf, np.nan, True):
+        with pytest.raises(ValueError, match="tol must be a positive finite number"):
+            planning.min_steps_policy(model, tol=tol)
+
+
+def test_expected_steps_names_a_model_without_states():
+    with pytest.raises(ValueError, match="model has no attribute 'n_states'"):
+        planning.expected_steps(object(), np.zeros(3, dtype=np.int64), starts=[0])
 
 
 def test_bad_arguments_are_named():
