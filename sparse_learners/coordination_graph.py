@@ -623,17 +623,20 @@ class CoordinationGraphLearners(TabularLearners):
         largest = self._largest_component(pairs)
         enumerated = largest if self.maximiser == "exact" else min(largest, self.enumeration_limit)
         work = engine.graph_workspace(model.state_size, n, len(pairs), enumerated, int(max(self.n_actions)))
+        row_counts, fault = np.array(self._n_rows, dtype=np.int64), engine.fault_array()
         try:
             run_episodes(model.data, graph.data, starts, n_episodes, max_steps, env_rng, rng, flat, flat_weights,
                          offsets, widths, group_agents, group_sizes, overlaps, pair_groups, self.n_actions, mode,
                          self.temperature, self.epsilon, self._first_ties, self.enumeration_limit,
                          self.maximiser == "max_plus", self.max_plus_iterations, learn, self.alpha, self.gamma,
                          kernels.SHARE_SCHEMES[self.shares], work, stats["steps"], stats["returns"],
-                         stats["terminated"])
+                         stats["terminated"], row_counts, fault)
         except NumbaError as error:  # raised while compiling, before anything ran
             raise TypeError("the compiled model's functions do not compile into the engine's graph loop (no"
                             " reference counting: they may not allocate arrays or take array views; the"
                             " protocol is in docs/learners.md); numba's error follows") from error
+        engine.check_fault(fault, row_counts=row_counts, n_pairs=len(pairs),
+                           groups=[tuple(self.agents[i] for i in group) for group in self._groups])
 
     def _run_python_episode(self, env, seed, options, mode, rng, learn, max_steps, stats, episode):
         """One episode through the ParallelEnv API; fills ``stats[episode]``."""

@@ -314,6 +314,42 @@ class _CompileNote(event.Listener):
         pass
 
 
+class ModelFault(ValueError):
+    """A compiled model (or its graph) returned what the protocol does not allow; the loop
+    stopped before using it. ``episodes``: the episodes of the call completed before it."""
+
+    def __init__(self, message, episodes):
+        super().__init__(message)
+        self.episodes = episodes
+
+
+def fault_array():
+    """The ``fault`` buffer of the loops (see :func:`sparse_learners.kernels.flag_fault`)."""
+    return np.zeros(5, dtype=np.int64)
+
+
+def check_fault(fault, *, n_states=None, row_counts=None, groups=None, n_pairs=None):
+    """Raise :class:`ModelFault` naming what a loop recorded in ``fault``, if anything
+    (``n_states``, ``row_counts``, ``groups`` and ``n_pairs``: the bounds broken, for the
+    message)."""
+    code, episode, steps, value, group = (int(v) for v in fault)
+    if code == 0:
+        return
+    where = f"in episode {episode} of this call, after {steps} step(s); the engine stopped before using it"
+    what = {
+        kernels.FAULT_STATE_INDEX: f"the compiled model's index returned {value}, outside 0 .. {n_states} - 1 "
+                                   f"(n_states)",
+        kernels.FAULT_REWARD: "the compiled model's step returned rewards whose sum is not a finite number",
+        kernels.FAULT_PAIR: f"the compiled graph's active_pairs returned pair {value}, outside 0 .. {n_pairs} - 1",
+        kernels.FAULT_PAIR_COUNT: f"the compiled graph's active_pairs returned a count of {value}, outside"
+                                  f" 0 .. {n_pairs} (its pairs)",
+        kernels.FAULT_CONTEXT: f"the compiled graph's context_index returned {value} for group"
+                               f" {groups[group] if groups else group}, outside 0 .. {row_counts[group] - 1}"
+                               if row_counts is not None else "",
+    }[code]
+    raise ModelFault(f"{what}, {where} (the compiled model protocol is in docs/learners.md)", episode)
+
+
 def workspace(state_size, n_actions, n_joint_actions):
     """The buffers ``run_episodes`` works in (it allocates nothing itself): ``state``,
     ``actions``, ``rewards``, ``uniforms``, ``ind_rows``, ``next_ind_rows``, ``scratch``."""

@@ -13,6 +13,8 @@ what numba holds on the Generators it is passed (without it every call leaked th
 ``nogil`` lets threads run it in parallel.
 """
 
+import math
+
 from numba import njit
 
 from sparse_learners import kernels
@@ -29,7 +31,7 @@ def run_episodes(*args):
 @njit(nogil=True, _nrt=False, cache=CACHE)
 def loop(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, joint_w, ind_w, n_actions,
          coordinated_of, row_of, mode, temperature, epsilon, first_ties, learn, alpha, gamma, share_scheme, record,
-         statistics, window, work, out_steps, out_returns, out_terminated):
+         statistics, window, work, out_steps, out_returns, out_terminated, fault):
     """Run ``n_episodes`` episodes; learn from them if ``learn``.
 
     Episode ``k`` starts from ``starts[k % len(starts)]`` (int64 ``(n_starts, state_size)``)
@@ -47,13 +49,22 @@ def loop(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, j
     Episodes end on termination or after ``max_steps`` steps (truncation: the last update
     bootstraps). Per-episode steps, global return and termination go to ``out_*`` (length
     ``n_episodes``); ``work`` is a :func:`sparse_learners.engine.workspace`.
+
+    A state index outside ``0 .. n_states - 1`` or a step's rewards summing to no finite
+    number stops the loop before it is used: :func:`sparse_learners.kernels.flag_fault`
+    writes it into ``fault`` (int64 ``(5,)``, zeros on entry) and the episode's return so far
+    into ``out_returns`` (the engine raises naming it).
     """
     n_agents = len(n_actions)
+    n_states = len(row_of)
     state, actions, rewards, uniforms, ind_rows, next_ind_rows, scratch = work
     for episode in range(n_episodes):
         if not kernels.given_start(state, starts, episode):
             reset(state, env_rng, data)
         s = index(state, data)
+        if not 0 <= s < n_states:
+            kernels.flag_fault(fault, kernels.FAULT_STATE_INDEX, episode, 0, s, 0)
+            return
         coordinated = coordinated_of[s]
         for i in range(n_agents):
             ind_rows[i] = row_of[s]
@@ -67,12 +78,19 @@ def loop(data, starts, n_episodes, max_steps, env_rng, rng, joint_q, ind_flat, j
             terminated = step(state, actions, env_rng, data, rewards)
             steps += 1
             global_reward = kernels.reward_sum(rewards)
+            if not math.isfinite(global_reward):
+                out_returns[episode] = episode_return
+                kernels.flag_fault(fault, kernels.FAULT_REWARD, episode, steps, 0, 0)
+                return
             episode_return += global_reward
             s_next, next_coordinated, next_row = s, False, 0
             if not terminated:
                 # A terminal step looks nothing up: nothing is bootstrapped from it, and a
                 # captured configuration is not one of the model's states.
                 s_next = index(state, data)
+                if not 0 <= s_next < n_states:
+                    kernels.flag_fault(fault, kernels.FAULT_STATE_INDEX, episode, steps, s_next, 0)
+                    return
                 next_coordinated = coordinated_of[s_next]
                 next_row = row_of[s_next]
             for i in range(n_agents):

@@ -44,24 +44,40 @@ def run_episodes(*args):
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
-def situation(state, graph_data, pair_groups, group_agents, group_sizes, n_agents, work, rule_groups, rule_rows):
-    """The active rules of ``state`` into ``rule_groups`` / ``rule_rows``; returns their count."""
+def situation(state, graph_data, pair_groups, group_agents, group_sizes, n_agents, work, rule_groups, rule_rows,
+              row_counts, fault):
+    """The active rules of ``state`` into ``rule_groups`` / ``rule_rows``; returns their count,
+    or -1 if the graph's functions returned a pair or a context index that is none (written
+    into ``fault``, as :func:`sparse_learners.kernels.flag_fault`, before it is used)."""
     pair_ids, members, covered = work[5], work[11], work[12]
+    n_pairs = len(pair_groups)
     count = active_pairs(state, graph_data, pair_ids)
+    if not 0 <= count <= n_pairs:
+        kernels.flag_fault(fault, kernels.FAULT_PAIR_COUNT, 0, 0, count, 0)
+        return -1
     for i in range(n_agents):
         covered[i] = 0
     for k in range(count):
+        if not 0 <= pair_ids[k] < n_pairs:
+            kernels.flag_fault(fault, kernels.FAULT_PAIR, 0, 0, pair_ids[k], 0)
+            return -1
         g = pair_groups[pair_ids[k]]
         for m in range(group_sizes[g]):
             members[m] = group_agents[g, m]
             covered[group_agents[g, m]] = 1
         rule_groups[k] = g
         rule_rows[k] = context_index(state, graph_data, members, group_sizes[g])
+        if not 0 <= rule_rows[k] < row_counts[g]:
+            kernels.flag_fault(fault, kernels.FAULT_CONTEXT, 0, 0, rule_rows[k], g)
+            return -1
     for i in range(n_agents):
         if covered[i] == 0:
             members[0] = i
             rule_groups[count] = i
             rule_rows[count] = context_index(state, graph_data, members, 1)
+            if not 0 <= rule_rows[count] < row_counts[i]:
+                kernels.flag_fault(fault, kernels.FAULT_CONTEXT, 0, 0, rule_rows[count], i)
+                return -1
             count += 1
     return count
 
@@ -406,7 +422,7 @@ def decide_max_plus(n, size, flat, n_actions, uniforms, mode, temperature, epsil
 def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, flat_weights, offsets, widths,
          group_agents, group_sizes, overlaps, pair_groups, n_actions, mode, temperature, epsilon, first_ties,
          enumeration_limit, max_plus_all, iterations, learn, alpha, gamma, share_scheme, work, out_steps, out_returns,
-         out_terminated):
+         out_terminated, row_counts, fault):
     """Run ``n_episodes`` episodes; learn from them if ``learn``. As
     :func:`sparse_learners.episode_loop.loop`, for the rule tables in ``flat`` and their
     weights twins in ``flat_weights`` (``exp(rho / T)``, kept up to date) (group ``g``'s
@@ -415,7 +431,10 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
     and ``h`` share, ``|G_g & G_h|``; ``pair_groups[p]`` the group of the compiled graph's pair
     ``p``). Components beyond ``enumeration_limit`` joint actions, or every one with
     ``max_plus_all``, run max-plus for ``iterations`` rounds. ``work`` is a
-    :func:`sparse_learners.engine.graph_workspace`. Returns 0."""
+    :func:`sparse_learners.engine.graph_workspace`. ``row_counts[g]`` is group ``g``'s number
+    of rows: a context index beyond it, an active pair that is none, or a step's rewards
+    summing to no finite number stop the loop before they are used, recorded in ``fault`` as
+    :func:`sparse_learners.episode_loop.loop` records its faults. Returns 0."""
     n_agents = len(n_actions)
     state, actions, rewards, uniforms, best = work[0], work[1], work[2], work[3], work[4]
     rule_groups, rule_rows, next_groups, next_rows = work[6], work[7], work[8], work[9]
@@ -424,7 +443,10 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
         if not kernels.given_start(state, starts, episode):
             reset(state, env_rng, data)
         n_rules = situation(state, graph_data, pair_groups, group_agents, group_sizes, n_agents, work, rule_groups,
-                            rule_rows)
+                            rule_rows, row_counts, fault)
+        if n_rules < 0:
+            fault[1] = episode
+            return 0
         steps = 0
         episode_return = 0.0
         terminated = False
@@ -436,11 +458,18 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
             terminated = step(state, actions, env_rng, data, rewards)
             steps += 1
             global_reward = kernels.reward_sum(rewards)
+            if not math.isfinite(global_reward):
+                out_returns[episode] = episode_return
+                kernels.flag_fault(fault, kernels.FAULT_REWARD, episode, steps, 0, 0)
+                return 0
             episode_return += global_reward
             n_next = 0
             if not terminated:  # a terminal configuration is not looked up (it need not be a state)
                 n_next = situation(state, graph_data, pair_groups, group_agents, group_sizes, n_agents, work,
-                                   next_groups, next_rows)
+                                   next_groups, next_rows, row_counts, fault)
+                if n_next < 0:
+                    fault[1], fault[2] = episode, steps
+                    return 0
             if learn:
                 if not terminated:  # a*: greedy, first ties (the uniforms are not used)
                     greedy_next(n_next, next_groups, next_rows, flat, offsets, widths, group_agents, group_sizes,

@@ -152,6 +152,21 @@ def reward_sum(rewards):
     return total
 
 
+# What a compiled loop found wrong in what a compiled model returned (``fault[0]``; 0: nothing):
+# the loop stops before it uses the value, and the engine raises naming it (engine.check_fault).
+FAULT_STATE_INDEX, FAULT_REWARD, FAULT_PAIR, FAULT_PAIR_COUNT, FAULT_CONTEXT = 1, 2, 3, 4, 5
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def flag_fault(fault, code, episode, steps, value, group):
+    """Record a fault: int64 ``fault`` = ``(code, episode, steps, value, group)``."""
+    fault[0] = code
+    fault[1] = episode
+    fault[2] = steps
+    fault[3] = value
+    fault[4] = group
+
+
 @njit(cache=True, inline="always", _nrt=False)
 def boltzmann_index(cumulative, r, n, u):
     """:func:`choose`'s Boltzmann draw from running sums of weights: ``cumulative[r, a]`` the

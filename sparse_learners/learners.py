@@ -419,8 +419,12 @@ class TabularLearners:
             chunk = 1 if callback is not None else episodes
             for first in range(0, episodes, chunk):
                 part = {k: v[first : first + chunk] for k, v in stats.items()}
-                self._run_engine(model, len(part["steps"]), part, learn=True, env_rng=self._engine_env_rng,
-                                 rng=self._rng, starts=None, max_steps=model.max_steps)
+                try:
+                    self._run_engine(model, len(part["steps"]), part, learn=True, env_rng=self._engine_env_rng,
+                                     rng=self._rng, starts=None, max_steps=model.max_steps)
+                except engine.ModelFault as fault:  # the episodes before it were learned, as in the generic loop
+                    self.episodes_trained += fault.episodes
+                    raise
                 self.episodes_trained += len(part["steps"])
                 if callback is not None:
                     callback(self, self.episodes_trained - 1, _episode_stats(part, 0))
@@ -495,6 +499,9 @@ class TabularLearners:
         cached = getattr(self, "_start_cache", None)
         if cached is None or cached[0] is not model or cached[1] != starts:
             states = np.array([model.start_state(s) for s in starts], dtype=np.int64)
+            if states.shape != (len(starts), model.state_size):
+                raise ValueError(f"the compiled model's start_state returned states of shape {states.shape[1:]},"
+                                 f" not ({model.state_size},) (its state_size)")
             self._start_cache = cached = (model, copy.deepcopy(starts), states)
         return cached[2]
 
@@ -525,16 +532,18 @@ class TabularLearners:
             starts = np.empty((0, model.state_size), dtype=np.int64)
         run_episodes = engine.episode_runner(model.reset, model.step, model.index)
         work = engine.workspace(model.state_size, self.n_actions, self._n_joint_actions)
+        fault = engine.fault_array()
         try:
             run_episodes(model.data, starts, n_episodes, max_steps, env_rng, rng, self._joint_q, self._ind_flat,
                          self._joint_w, self._ind_w, self.n_actions, self._index_coordinated, self._index_row, mode,
                          self.temperature, self.epsilon, self._first_ties, learn, self.alpha, self.gamma,
                          kernels.SHARE_SCHEMES[self.shares], *self._engine_statistics(), work, stats["steps"],
-                         stats["returns"], stats["terminated"])
+                         stats["returns"], stats["terminated"], fault)
         except NumbaError as error:  # raised while compiling, before anything ran
             raise TypeError("the compiled model's reset/step/index do not compile into the engine's loop (which"
                             " has no reference counting: they may not allocate arrays or take array views; the"
                             " compiled model protocol is in docs/learners.md); numba's error follows") from error
+        engine.check_fault(fault, n_states=len(self._index_row))
 
     def _engine_statistics(self):
         """``(record, (count, mean, spread), window)`` for the engine's loop: whether it calls
