@@ -160,10 +160,7 @@ class CoordinationGraphLearners(TabularLearners):
 
     def _context_count(self, group):
         """The exact context's ``count(group)``, checked: a positive integer."""
-        count = self.context.count(group)
-        if isinstance(count, bool) or not isinstance(count, Integral) or count < 1:
-            raise ValueError(f"the context's count({group}) must be a positive integer, got {count!r}")
-        return int(count)
+        return positive_integer(f"the context's count({group})", self.context.count(group))
 
     def _weights_of(self, table):
         """The weights twin of a rule table: ``exp(rho / T)`` entry by entry (the kernels'
@@ -650,7 +647,6 @@ class CoordinationGraphLearners(TabularLearners):
         actions, uniforms, reward_array = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
         steps, episode_return, terminated = 0, 0.0, False
         while True:
-            self._check_selectable(situation, mode)
             rng.random(out=uniforms)
             self._select(situation, uniforms, mode, actions)
             observations, global_reward, terminated, ended = step_env(env, self.agents, self._action_dict(actions),
@@ -667,6 +663,7 @@ class CoordinationGraphLearners(TabularLearners):
             if ended or (max_steps is not None and steps >= max_steps):
                 break
             situation = next_situation
+            self._check_selectable(situation, mode)
         stats["steps"][episode] = steps
         stats["returns"][episode] = episode_return
         stats["terminated"][episode] = terminated

@@ -335,18 +335,18 @@ def check_fault(fault, *, n_states=None, row_counts=None, groups=None, n_pairs=N
     code, episode, steps, value, group = (int(v) for v in fault)
     if code == 0:
         return
+    if code == kernels.FAULT_STATE_INDEX:
+        what = f"the compiled model's index returned {value}, outside 0 .. {n_states} - 1 (n_states)"
+    elif code == kernels.FAULT_REWARD:
+        what = "the compiled model's step returned rewards whose sum is not a finite number"
+    elif code == kernels.FAULT_PAIR:
+        what = f"the compiled graph's active_pairs returned pair {value}, outside 0 .. {n_pairs} - 1"
+    elif code == kernels.FAULT_PAIR_COUNT:
+        what = f"the compiled graph's active_pairs returned a count of {value}, outside 0 .. {n_pairs} (its pairs)"
+    else:
+        what = (f"the compiled graph's context_index returned {value} for group {groups[group]}, outside"
+                f" 0 .. {row_counts[group] - 1}")
     where = f"in episode {episode} of this call, after {steps} step(s); the engine stopped before using it"
-    what = {
-        kernels.FAULT_STATE_INDEX: f"the compiled model's index returned {value}, outside 0 .. {n_states} - 1 "
-                                   f"(n_states)",
-        kernels.FAULT_REWARD: "the compiled model's step returned rewards whose sum is not a finite number",
-        kernels.FAULT_PAIR: f"the compiled graph's active_pairs returned pair {value}, outside 0 .. {n_pairs} - 1",
-        kernels.FAULT_PAIR_COUNT: f"the compiled graph's active_pairs returned a count of {value}, outside"
-                                  f" 0 .. {n_pairs} (its pairs)",
-        kernels.FAULT_CONTEXT: f"the compiled graph's context_index returned {value} for group"
-                               f" {groups[group] if groups else group}, outside 0 .. {row_counts[group] - 1}"
-                               if row_counts is not None else "",
-    }[code]
     raise ModelFault(f"{what}, {where} (the compiled model protocol is in docs/learners.md)", episode)
 
 

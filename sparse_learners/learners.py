@@ -168,8 +168,8 @@ class TabularLearners:
         """Check and hold the hyperparameters (the constructor's and a loaded archive's)."""
         self.alpha, self.gamma, self.epsilon = alpha, gamma, epsilon
         _check_number("temperature", temperature, 0.0, math.inf, low_open=True, high_open=True)
-        self._temperature = float(temperature)
-        self._initial_q = number_in(-math.inf, math.inf, low_open=True, high_open=True)("initial_q", initial_q)
+        _check_number("initial_q", initial_q, -math.inf, math.inf, low_open=True, high_open=True)
+        self._temperature, self._initial_q = float(temperature), float(initial_q)
         self.exploration, self.shares, self.greedy_ties = exploration, shares, greedy_ties
 
     @property
