@@ -376,7 +376,8 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     ``chosen`` actions), the last-level rules' row ``bounds`` (float64
     ``(n_rules, max_actions)``) of a first-maximum enumeration, and for an update each
     active rule's ``cells`` (its entry at the actions taken, in the flat tables) and the
-    ``next_values`` of the next state's rules at ``a*``."""
+    ``next_values`` of the next state's rules at ``a*``, and each component's ``rule_counts``
+    (by its lowest agent)."""
     n_rules = n_pairs + n_agents
     integers = [np.empty(n, np.int64) for n in (state_size, n_agents)]
     floats = [np.empty(n) for n in (n_agents, n_agents)]
@@ -392,4 +393,4 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
         np.empty(n_agents), np.empty(n_agents, np.int64))
     return tuple(integers + floats + integers_2 + floats_2 + component + enumeration
                  + [np.empty(2 * largest_enumerated), max_plus, np.empty((n_rules, max_actions)),
-                    np.empty(n_rules, np.int64), np.empty(n_rules)])
+                    np.empty(n_rules, np.int64), np.empty(n_rules), np.empty(n_agents, np.int64)])

@@ -17,7 +17,8 @@ tables come out bit for bit equal (tests/sparse_learners/test_graph_engine.py pr
   left-to-right sum (Boltzmann: product of the weights twins) of its rules' values in the
   canonical order (highest agent, then lowest), and a decision is the kernels' rule on that
   row (``choose``; Boltzmann by ``boltzmann_index`` on the running sums, the greedy ``a*``
-  by the first maximum, with pruning); beyond the limit the component runs
+  by the first maximum, with pruning); a component of one rule is decided on that rule's
+  row, which is its enumeration (:func:`row_decision`); beyond the limit the component runs
   ``graphs.max_plus_kernel`` (:func:`decide_max_plus`).
 
 Every rule's table lives in one flat float64 array, its weights twin (``exp(rho / T)``) in
@@ -91,10 +92,12 @@ def _root(roots, i):
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
-def find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots):
-    """``roots[i]``: the lowest agent of agent ``i``'s component (``graphs.components``)."""
+def find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots, rule_counts):
+    """``roots[i]``: the lowest agent of agent ``i``'s component (``graphs.components``);
+    ``rule_counts[root]``: the number of rules of the component of ``root``."""
     for i in range(n_agents):
         roots[i] = i
+        rule_counts[i] = 0
     for k in range(n_rules):
         g = rule_groups[k]
         first = _root(roots, group_agents[g, 0])
@@ -106,6 +109,55 @@ def find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, r
                 first = low
     for i in range(n_agents):
         roots[i] = _root(roots, i)
+    for k in range(n_rules):
+        rule_counts[roots[group_agents[uint64(rule_groups[k]), 0]]] += 1
+
+
+@njit(inline="always", _nrt=False, cache=CACHE)
+def only_rule(root, n_rules, rule_groups, roots, group_agents):
+    """The group of the one rule of ``root``'s component, and its index in the situation."""
+    for k in range(n_rules):
+        if roots[group_agents[uint64(rule_groups[k]), 0]] == root:
+            return uint64(rule_groups[k]), k
+    return uint64(0), -1  # unreachable: the component has a rule
+
+
+@njit(inline="always", _nrt=False, cache=CACHE)
+def row_decision(values, weights, row, width, u, boltzmann):
+    """The decision of a component of one rule straight from its table row ``row .. row +
+    width - 1`` (its joint values are the row itself, in the same order): Boltzmann, the
+    first entry whose running sum of ``weights`` exceeds ``u`` times their total (as
+    ``kernels.boltzmann_index`` on the enumerated running sums), or -1 when the total is not
+    positive and finite (the enumeration then decides, with ``kernels.choose``'s fallback);
+    else the first maximum of ``values``."""
+    if boltzmann:
+        total = 0.0
+        for c in range(width):
+            total += weights[uint64(row + c)]
+        if not 0.0 < total < math.inf:
+            return -1
+        threshold = u * total
+        running = 0.0
+        for c in range(width - 1):
+            running += weights[uint64(row + c)]
+            if running > threshold:
+                return c
+        return width - 1
+    best, best_value = 0, values[uint64(row)]
+    for c in range(1, width):
+        if values[uint64(row + c)] > best_value:
+            best, best_value = c, values[uint64(row + c)]
+    return best
+
+
+@njit(inline="always", _nrt=False, cache=CACHE)
+def split_column(c, g, group_agents, group_sizes, n_actions, actions_out):
+    """Group ``g``'s joint action ``c`` (row-major, :func:`column`) into its agents' ``actions_out``."""
+    for m in range(group_sizes[g] - 1, -1, -1):
+        i = group_agents[g, m]
+        d = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[i]
+        actions_out[i] = c % d
+        c //= d
 
 
 @njit(inline="always", _nrt=False, cache=CACHE)
@@ -308,19 +360,33 @@ def last_level_bounds(source, level, first, end, prefixes, d, started, previous,
 @njit(inline="always", _nrt=False, cache=CACHE)
 def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
            n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, enumeration_limit, max_plus_all,
-           iterations, work, actions_out):
+           iterations, work, actions_out, components_known):
     """Each component's joint action into ``actions_out`` (``CoordinationGraphLearners._select``).
     A component of up to ``enumeration_limit`` joint actions is enumerated and decided with
     its lowest agent's uniform: Boltzmann weighs a joint action by the product of its rules'
     weights (``graphs.boltzmann``; only should they overflow or all underflow are the joint
-    values enumerated too, for ``kernels.choose``'s fallback). A larger one runs max-plus
-    (:func:`decide_max_plus`), as does every greedy decision with ``max_plus_all``."""
-    roots, members = work[10], work[11]
+    values enumerated too, for ``kernels.choose``'s fallback). A component of one rule (a
+    single agent, or a pair in no other pair) is decided on its row itself
+    (:func:`row_decision`), which is its enumeration, for Boltzmann and greedy first ties.
+    A larger one runs max-plus (:func:`decide_max_plus`), as does every greedy decision with
+    ``max_plus_all``. ``components_known``: ``roots`` and ``rule_counts`` already hold these
+    rules' components (:func:`greedy_next` found them for this situation a step before)."""
+    roots, members, rule_counts = work[10], work[11], work[29]
     joint, weights, scratch = work[16], work[17], work[18]
-    find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots)
+    if not components_known:
+        find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots, rule_counts)
+    one_row = mode == kernels.BOLTZMANN or (mode == kernels.GREEDY and first_ties)
     for root in range(n_agents):
         if roots[root] != root:
             continue
+        if rule_counts[root] == 1 and one_row and not (max_plus_all and mode != kernels.BOLTZMANN):
+            g, k = only_rule(root, n_rules, rule_groups, roots, group_agents)
+            if widths[g] <= enumeration_limit:
+                c = row_decision(flat, flat_weights, offsets[g] + rule_rows[k] * widths[g], widths[g], uniforms[root],
+                                 mode == kernels.BOLTZMANN)
+                if c >= 0:
+                    split_column(c, g, group_agents, group_sizes, n_actions, actions_out)
+                    continue
         n, size = gather(root, n_rules, rule_groups, rule_rows, roots, offsets, widths, group_agents, group_sizes,
                          n_actions, n_agents, work)
         if size > enumeration_limit or (max_plus_all and mode != kernels.BOLTZMANN):
@@ -351,11 +417,17 @@ def greedy_next(n_rules, rule_groups, rule_rows, flat, offsets, widths, group_ag
     ``decide``'s loop over the components for this one mode, because numba copies and types
     every branch of an inlined function wherever it is inlined: with ``decide`` inlined here
     too, the loop took about three times as long to compile (docs/performance.md)."""
-    roots, members, joint = work[10], work[11], work[16]
-    find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots)
+    roots, members, joint, rule_counts = work[10], work[11], work[16], work[29]
+    find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots, rule_counts)
     for root in range(n_agents):
         if roots[root] != root:
             continue
+        if rule_counts[root] == 1 and not max_plus_all:
+            g, k = only_rule(root, n_rules, rule_groups, roots, group_agents)
+            if widths[g] <= enumeration_limit:
+                c = row_decision(flat, flat, offsets[g] + rule_rows[k] * widths[g], widths[g], 0.0, False)
+                split_column(c, g, group_agents, group_sizes, n_actions, actions_out)
+                continue
         n, size = gather(root, n_rules, rule_groups, rule_rows, roots, offsets, widths, group_agents, group_sizes,
                          n_actions, n_agents, work)
         if size > enumeration_limit or max_plus_all:
@@ -452,9 +524,10 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
         terminated = False
         while True:
             kernels.draw_uniforms(rng, uniforms)
+            # after a first step of learning, greedy_next has found this situation's components
             decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
                    n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, enumeration_limit,
-                   max_plus_all, iterations, work, actions)
+                   max_plus_all, iterations, work, actions, learn and steps > 0)
             terminated = step(state, actions, env_rng, data, rewards)
             steps += 1
             global_reward = kernels.reward_sum(rewards)
