@@ -376,8 +376,8 @@ def graph_workspace(state_size, n_agents, n_pairs, largest_enumerated, max_actio
     ``chosen`` actions), the last-level rules' row ``bounds`` (float64
     ``(n_rules, max_actions)``) of a first-maximum enumeration, and for an update each
     active rule's ``cells`` (its entry at the actions taken, in the flat tables) and the
-    ``next_values`` of the next state's rules at ``a*``, and each component's ``rule_counts``
-    (by its lowest agent)."""
+    ``next_values`` of the next state's rules at ``a*``; and for the decisions each
+    component's ``rule_counts`` (by its lowest agent)."""
     n_rules = n_pairs + n_agents
     integers = [np.empty(n, np.int64) for n in (state_size, n_agents)]
     floats = [np.empty(n) for n in (n_agents, n_agents)]

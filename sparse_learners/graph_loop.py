@@ -524,7 +524,8 @@ def loop(data, graph_data, starts, n_episodes, max_steps, env_rng, rng, flat, fl
         terminated = False
         while True:
             kernels.draw_uniforms(rng, uniforms)
-            # after a first step of learning, greedy_next has found this situation's components
+            # learning, every step that did not end the episode ran greedy_next on this situation,
+            # which left its components in roots and rule_counts (nothing after it writes them)
             decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths, group_agents, group_sizes,
                    n_actions, n_agents, uniforms, mode, temperature, epsilon, first_ties, enumeration_limit,
                    max_plus_all, iterations, work, actions, learn and steps > 0)

@@ -245,29 +245,32 @@ def test_greedy_next_action_on_set_values_engine_equals_generic(values):
     assert stats_c["steps"].sum() > 100
 
 
-def test_a_one_rule_component_is_decided_on_its_row_as_kernels_choose_decides_it():
+def test_a_one_rule_component_is_decided_on_its_row_as_its_enumeration_is():
     """graph_loop.row_decision, the engine's decision of a component of one rule (a single
     agent, or a pair in no other pair) on the rule's own row: Boltzmann takes choose's action
-    for every u, u * total on a running sum included, and returns -1 (the enumeration then
-    decides, with choose's fallback) when the weights sum to 0 or overflow; greedy takes the
-    first maximum. The row is read from its offset in a flat table, as the engine reads it."""
+    from the weights for every u, u * total on a running sum included, and returns -1 (the
+    enumeration then decides, with choose's fallback) when they sum to 0 or overflow; greedy
+    takes the first maximum of the values. The row is read from its offset in flat tables, as
+    the engine reads it, and the other table holds other numbers (a swap would be seen)."""
     rng = np.random.default_rng(11)
     rows = [rng.exponential(size=n) for n in (1, 5, 25)]
     rows += [np.array([0.0, 0.0, 3.0, 0.0]), np.ones(5), np.array([1e-300, 1.0, 1e-300]), np.array([2.0, 0, 0, 0, 0])]
     for row in rows:
-        flat = np.concatenate([rng.random(3), row, rng.random(2)])
+        weights = np.concatenate([rng.random(3), row, rng.random(2)])
+        values = rng.normal(size=weights.size)
         scratch = np.empty(row.size)
         us = np.concatenate([rng.random(200), [0.0, np.nextafter(1.0, 0.0)], np.cumsum(row)[:-1] / row.sum()])
         for u in us:
             u = float(min(u, np.nextafter(1.0, 0.0)))
             expected = kernels.choose(row.reshape(1, -1), row.reshape(1, -1), 0, row.size, u, kernels.BOLTZMANN,
                                       0.4, 0.0, scratch)
-            assert graph_loop.row_decision(flat, flat, 3, row.size, u, True) == expected
+            assert graph_loop.row_decision(values, weights, 3, row.size, u, True) == expected
     for weights in (np.zeros(5), np.array([1.0, math.inf, 2.0]), np.array([1e308, 1e308, 1.0])):
-        assert graph_loop.row_decision(weights, weights, 0, weights.size, 0.5, True) == -1
-    for values in (np.array([0.25, 0.5, 0.5, -1.0]), np.array([3.0]), rng.integers(-2, 3, 25) / 4, rng.normal(size=25)):
-        flat = np.concatenate([[9.0], values])
-        assert graph_loop.row_decision(flat, flat, 1, values.size, 0.9, False) == np.argmax(values)
+        assert graph_loop.row_decision(np.ones(weights.size), weights, 0, weights.size, 0.5, True) == -1
+    for row in (np.array([0.25, 0.5, 0.5, -1.0]), np.array([3.0]), rng.integers(-2, 3, 25) / 4, rng.normal(size=25)):
+        values = np.concatenate([[9.0], row])
+        weights = rng.exponential(size=values.size)
+        assert graph_loop.row_decision(values, weights, 1, row.size, 0.9, False) == np.argmax(row)  # the first
 
 
 # -- a game of the tests' own: three agents, overlapping pairs, shared context rows --
