@@ -403,22 +403,22 @@ def _main(argv, sigterm):
                              " cluster has cores")
         if args.command == "scaling":
             protocol = _scaling_protocol(args)
+            check_out(args.out, protocol, scaling_module.REPORTS)
+            check_ours(args.out, scaling_module.REPORTS)
             if args.backend == "ray":
                 _start_ray(args, sigterm)
-            check_out(args.out, protocol)
-            check_ours(args.out, scaling_module.REPORTS)
             scaling(args, protocol)
             return 0
         variants = {"": _protocol(args)} if args.command == "reproduce" else sensitivity_variants(args)
-        if args.backend == "ray":
-            _start_ray(args, sigterm)
         for name, protocol in variants.items():  # every setting's --out before any runs
-            check_out(args.out / name, protocol)
+            check_out(args.out / name, protocol, report_module.REPORTS)
             check_ours(args.out / name, report_module.REPORTS)
         if args.command == "sensitivity" and (args.out / "sensitivity.md").exists() and not (
                 args.out / "default" / "protocol.json").exists():  # written only after its default setting
             raise BenchError(f"--out {args.out} holds sensitivity.md but no default/protocol.json of pursuit-bench;"
                              " use a new or empty directory")
+        if args.backend == "ray":
+            _start_ray(args, sigterm)
         if args.command == "reproduce":
             reproduce(args, variants[""], args.out)
         else:

@@ -30,8 +30,11 @@ class BenchError(Exception):
     """A user error: reported as one line, exit status 2, nothing written half."""
 
 
-def check_out(out, protocol):
-    """Refuse an ``out`` that holds results of another protocol (reads only; an absent ``out`` passes)."""
+def check_out(out, protocol, reports=()):
+    """Refuse an ``out`` that holds results of another protocol (reads only; an absent ``out``
+    passes). Returns whether its ``protocol.json`` is of another protocol but it holds no
+    results (no finished run, none of the ``reports``): a run stopped before its first
+    result, which :func:`prepare_out` starts afresh with the new protocol."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BenchError(f"--out {out}: exists and is not a directory")
@@ -39,7 +42,7 @@ def check_out(out, protocol):
         raise BenchError(f"--out {out}: its runs exists and is not a directory")
     stored = out / "protocol.json"
     if not stored.exists():
-        return
+        return False
     wanted = protocol.as_dict()
     try:
         existing = json.loads(stored.read_text())
@@ -48,12 +51,27 @@ def check_out(out, protocol):
     if isinstance(existing, dict):
         added = {k: v for k, v in getattr(protocol, "added_fields", {}).items() if k in wanted}
         existing = {**added, **existing}  # a protocol.json older than a field
-    if existing != wanted:
-        differing = sorted(k for k in wanted if existing.get(k) != wanted[k]) if isinstance(existing, dict) else []
-        raise BenchError(
-            f"--out {out} holds results of different arguments ({', '.join(differing) or 'unreadable protocol.json'});"
-            " use another --out or delete it"
-        )
+    if existing == wanted:
+        return False
+    if not _finished_runs(out) and not any((out / name).exists() for name in reports):
+        return True
+    if not isinstance(existing, dict):
+        raise BenchError(f"--out {out} holds results, but its protocol.json is unreadable; use another --out or"
+                         " delete it")
+    differing = sorted(k for k in wanted if k in existing and existing[k] != wanted[k])
+    unknown = sorted(set(existing) - set(wanted))  # another command's fields, or a newer version's
+    missing = sorted(set(wanted) - set(existing))
+    named = [", ".join(differing)] if differing else []
+    named += [f"not taken here: {', '.join(unknown)}"] if unknown else []
+    named += [f"not recorded there: {', '.join(missing)}"] if missing else []
+    raise BenchError(f"--out {out} holds results of different arguments ({'; '.join(named)}); use another --out or"
+                     " delete it")
+
+
+def _finished_runs(out):
+    """Whether ``out/runs`` holds a run file (temporary files start with a dot)."""
+    runs = Path(out) / "runs"
+    return runs.is_dir() and any(not p.name.startswith(".") for p in runs.iterdir())
 
 
 def check_ours(out, reports):
@@ -64,9 +82,8 @@ def check_ours(out, reports):
     out = Path(out)
     if not out.is_dir() or (out / "protocol.json").exists():
         return
-    runs = out / "runs"
     held = [name for name in reports if (out / name).exists()]
-    if runs.is_dir() and any(not p.name.startswith(".") for p in runs.iterdir()):
+    if _finished_runs(out):
         held.insert(0, "runs/")
     if held:
         raise BenchError(f"--out {out} holds {', '.join(held)} but no protocol.json of pursuit-bench; use a new or"
@@ -76,7 +93,7 @@ def check_ours(out, reports):
 def prepare_out(out, protocol):
     """Create ``out`` (or check it holds the same protocol) and return its ``runs`` directory."""
     out = Path(out)
-    check_out(out, protocol)
+    stale = check_out(out, protocol)
     try:
         (out / "runs").mkdir(parents=True, exist_ok=True)
         for directory in (out, out / "runs"):  # protocol.json and the reports, the runs
@@ -84,7 +101,7 @@ def prepare_out(out, protocol):
     except OSError as error:
         raise BenchError(f"--out {out}: not writable ({error.strerror or error})") from None
     stored = out / "protocol.json"
-    if not stored.exists():
+    if stale or not stored.exists():
         write_atomic(stored, json.dumps(protocol.as_dict(), indent=2).encode())
     return out / "runs"
 

@@ -221,7 +221,51 @@ def test_an_unreadable_protocol_json_is_refused(baseline_copy, capsys, content):
     (baseline_copy / "protocol.json").write_bytes(content)
     before = snapshot(baseline_copy)
     assert bench("reproduce", *SMALL, "--out", baseline_copy) == 2
-    assert "(unreadable protocol.json)" in one_error_line(capsys.readouterr().err)
+    assert "holds results, but its protocol.json is unreadable" in one_error_line(capsys.readouterr().err)
+    assert snapshot(baseline_copy) == before
+
+
+def _without_results(out):
+    """``out`` as a run stopped before its first result leaves it: protocol.json, an empty runs/."""
+    for path in (out / "runs").iterdir():
+        path.unlink()
+    for name in REPORT_FILES:
+        (out / name).unlink()
+
+
+@pytest.mark.parametrize("content", [None, b"{not json"])
+def test_a_run_stopped_before_any_result_is_started_afresh_with_other_arguments(baseline_copy, calls, content):
+    """protocol.json is written before the first run: a study stopped before any run finished
+    holds no results of its arguments, so other arguments replace them (not a refusal)."""
+    _without_results(baseline_copy)
+    if content is not None:
+        (baseline_copy / "protocol.json").write_bytes(content)
+    assert bench("reproduce", *SMALL, "--seed", "1", "--methods", "manual", "--out", baseline_copy) == 0
+    assert sorted(calls) == [("manual", r) for r in range(RUNS)]
+    stored = json.loads((baseline_copy / "protocol.json").read_text())
+    assert stored["seed"] == 1 and stored["methods"] == ["manual"]
+
+
+def test_reports_without_runs_are_results_still(baseline_copy, capsys):
+    for path in (baseline_copy / "runs").iterdir():
+        path.unlink()
+    before = snapshot(baseline_copy)
+    assert bench("reproduce", *SMALL, "--seed", "1", "--out", baseline_copy) == 2
+    assert "different arguments (seed)" in one_error_line(capsys.readouterr().err)
+    assert snapshot(baseline_copy) == before
+
+
+def test_fields_only_one_side_records_are_named(baseline_copy, capsys):
+    """A protocol.json of another command or version: the fields it records that this command
+    does not take, and those it lacks, are named (it was called unreadable)."""
+    stored = json.loads((baseline_copy / "protocol.json").read_text())
+    stored["new_field"] = 1
+    del stored["starts"]
+    (baseline_copy / "protocol.json").write_text(json.dumps(stored))
+    before = snapshot(baseline_copy)
+    assert bench("reproduce", *SMALL, "--out", baseline_copy) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert "different arguments (not taken here: new_field; not recorded there: starts)" in line
     assert snapshot(baseline_copy) == before
 
 

@@ -336,6 +336,19 @@ def test_ray_backend_without_ray(tmp_path, capsys, monkeypatch):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("command", ["reproduce", "scaling"])
+def test_ray_is_not_started_for_an_out_that_is_refused(tmp_path, capsys, monkeypatch, command):
+    ray = pytest.importorskip("ray")
+    started = []
+    monkeypatch.setattr(ray, "init", lambda *args, **kwargs: started.append(1))
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    out = tmp_path / "a file"
+    out.write_text("")
+    assert bench(command, *SMALL, "--backend", "ray", "--out", out) == 2
+    assert "exists and is not a directory" in one_error_line(capsys.readouterr().err)
+    assert started == []
+
+
 @pytest.fixture
 def closed_port():
     """A local port that refuses connections: bound but not listening, and held for the test,
