@@ -152,7 +152,9 @@ def row_decision(values, weights, row, width, u, boltzmann):
 
 @njit(inline="always", _nrt=False, cache=CACHE)
 def split_column(c, g, group_agents, group_sizes, n_actions, actions_out):
-    """Group ``g``'s joint action ``c`` (row-major, :func:`column`) into its agents' ``actions_out``."""
+    """Group ``g``'s joint action ``c`` (row-major, :func:`column`) into its agents' ``actions_out``:
+    :func:`split_joint_action` reading the agents from the group itself (copying them into
+    ``members`` for it cost 5% more instructions a step at n = 2, 2% at n = 4)."""
     for m in range(group_sizes[g] - 1, -1, -1):
         i = group_agents[g, m]
         d = RUN_ACTIONS if RUN_ACTIONS > 0 else n_actions[i]
@@ -375,11 +377,12 @@ def decide(n_rules, rule_groups, rule_rows, flat, flat_weights, offsets, widths,
     joint, weights, scratch = work[16], work[17], work[18]
     if not components_known:
         find_components(n_rules, rule_groups, group_agents, group_sizes, n_agents, roots, rule_counts)
-    one_row = mode == kernels.BOLTZMANN or (mode == kernels.GREEDY and first_ties)
+    # the decisions row_decision makes as the enumeration would (greedy with max_plus_all: max-plus)
+    one_row = mode == kernels.BOLTZMANN or (mode == kernels.GREEDY and first_ties and not max_plus_all)
     for root in range(n_agents):
         if roots[root] != root:
             continue
-        if rule_counts[root] == 1 and one_row and not (max_plus_all and mode != kernels.BOLTZMANN):
+        if rule_counts[root] == 1 and one_row:
             g, k = only_rule(root, n_rules, rule_groups, roots, group_agents)
             if widths[g] <= enumeration_limit:
                 c = row_decision(flat, flat_weights, offsets[g] + rule_rows[k] * widths[g], widths[g], uniforms[root],
